@@ -1,0 +1,43 @@
+# Two commands a new user runs: `make repro` (the paper pipeline on the MuJoCo twin)
+# and `make test`. Both set up .venv on first use.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+export MUJOCO_GL ?= egl
+export PYTHONHASHSEED := 0
+
+.PHONY: setup test test-fast smoke repro bench params clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.lock pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet torch==2.13.0
+	$(BIN)/pip install --quiet -r requirements.lock
+	$(BIN)/pip install --quiet --no-deps -e .
+	touch $(STAMP)
+
+## Compose conf/ into params.yaml (what `dvc repro` runs).
+params: setup
+	$(BIN)/python -m movgrasp.compose
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+test-fast: setup
+	$(BIN)/python -m pytest -q -m "not slow"
+
+## The whole DVC pipeline on the small config, in a scratch copy of the repository.
+smoke: setup
+	$(BIN)/python -m movgrasp.smoke
+
+repro: setup
+	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/dvc repro
+
+bench: setup
+	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m benchmarks
+
+clean:
+	rm -rf .smoke .pytest_cache .hypothesis

@@ -1,0 +1,48 @@
+"""Shared entry-point behaviour of the five pipeline stages.
+
+A stage body parses its config into library dataclasses and calls the library. Errors
+the user can fix become one line on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import Callable, TypeVar
+
+T = TypeVar("T")
+
+EXIT_USER_ERROR = 2
+
+
+def run_stage(stage: str, body: Callable[[], T]) -> T:
+    """Run ``body``; turn a :class:`~movgrasp.errors.MovgraspError` or config error into one line."""
+    from omegaconf.errors import OmegaConfBaseException
+
+    from movgrasp.errors import MovgraspError
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        return body()
+    except (MovgraspError, OmegaConfBaseException) as exc:
+        message = " ".join(str(exc).split())
+        print(f"movgrasp {stage}: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_USER_ERROR) from None
+
+
+def output_root(default: str) -> str:
+    """Where a stage writes: ``default`` normally, the job's own folder in a Hydra multirun.
+
+    Sweeps (``python -m movgrasp.train -m model=lstm,gru``) therefore never overwrite
+    each other or the pipeline's outputs; inputs are still read from their usual paths.
+    """
+    from pathlib import Path
+
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+    except ImportError:  # pragma: no cover - hydra is a dependency
+        return default
+    if HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN:
+        return str(Path(HydraConfig.get().runtime.output_dir) / default)
+    return default
