@@ -1,0 +1,215 @@
+"""Speed and phase augmentation of teaching logs in the time direction (paper, section III-A).
+
+From one demonstration taught at the slowest belt speed the paper makes sequences in
+which the object and the arm move faster (down-sampling, Fig. 2 (a)) and arrive later or
+earlier (padding or trimming at t = 0, Fig. 2 (b)); section IV-B combines speed ratios
+{1.0, 1.5, 2.0} with delays {0, +10, +20} steps over three demonstrations (27 sequences).
+
+Every augmented sequence is a *re-indexing* of the source steps: this module works on
+integer step indices only, and images, joints and commands are later gathered at the
+same indices. No image is ever interpolated, and there is no up-sampling (ratio < 1),
+because images cannot be up-sampled faithfully (section III-A).
+
+The rules, for a source of ``T`` steps recorded at ``fps`` (10 Hz):
+
+* **speed** (:func:`speed_indices`): ratio ``r >= 1`` keeps source steps
+  ``floor(k * r)`` for ``k = 0, 1, ...`` while ``< T``. ``r`` is taken as the exact
+  rational number of its decimal notation (``1.5`` is 3/2, ``1.1`` is 11/10, never the
+  binary float just below), so ``1.5 -> 0, 1, 3, 4, 6, 7, ...``, ``2 -> 0, 2, 4, ...``,
+  ``1.25 -> 0, 1, 2, 3, 5, 6, 7, 8, 10, ...``. Output step k is played at ``k / fps``
+  seconds: the timestamps are rewritten to the fps grid.
+* **phase** (:func:`phase_indices`): a delay ``d > 0`` puts ``d`` copies of the first
+  step in front (the object arrives ``d`` steps later); ``d < 0`` drops the first
+  ``|d|`` steps (it arrives earlier). The delay counts output steps, after the speed change.
+* **length** (:func:`pad_to_length`): every sequence is brought to one length by
+  repeating its last step; a mask is True on the real steps (including the delay's copies
+  of the first step) and False on the end padding. A delay may push the end of a
+  sequence past the length; with ``crop_delayed_tail`` those steps (at most ``d``) are
+  dropped — the delay shifts the demonstration inside a fixed window, as in Fig. 2 (b) —
+  otherwise that is an error.
+* **grid** (:func:`augmentation_grid`): the Cartesian product of sources × speed ratios ×
+  delays, in that nesting order, each entry recording its source, ratio and delay.
+
+All functions are pure numpy and raise :class:`movgrasp.errors.ConfigError` whose
+message names the config key (``key=`` argument) and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Sequence
+
+import numpy as np
+
+from movgrasp.errors import ConfigError
+
+#: A sequence needs at least this many real steps to carry a motion (and a next-step target).
+MIN_STEPS = 2
+
+
+def exact_ratio(speed_ratio: float, key: str = "speed_ratio") -> Fraction:
+    """The speed ratio as an exact fraction of its shortest decimal notation.
+
+    ``Fraction(repr(float))`` recovers what a user wrote in YAML (``1.1`` -> 11/10) instead
+    of the binary float (``1.1`` -> 1.100000000000000088...), so ``floor(k * r)`` never
+    lands one step off at an exact multiple.
+    """
+    if isinstance(speed_ratio, bool) or not isinstance(speed_ratio, (int, float, Fraction, np.integer, np.floating)):
+        raise ConfigError(f"{key}: speed ratio must be a number >= 1, got {speed_ratio!r}")
+    if isinstance(speed_ratio, Fraction):
+        ratio = speed_ratio
+    else:
+        value = float(speed_ratio)
+        if not math.isfinite(value):
+            raise ConfigError(f"{key}: speed ratio must be a finite number >= 1, got {speed_ratio!r}")
+        ratio = Fraction(repr(value))
+    if ratio < 1:
+        raise ConfigError(
+            f"{key}: speed ratio {float(ratio):g} < 1 is not allowed: only down-sampling (ratio >= 1) "
+            "is possible, images cannot be up-sampled (paper III-A)"
+        )
+    return ratio
+
+
+def speed_indices(n_steps: int, speed_ratio: float, key: str = "speed_ratio") -> np.ndarray:
+    """Source steps kept at ``speed_ratio``: ``floor(k * r)`` for ``k = 0, 1, ...`` while ``< n_steps``.
+
+    Returns int64 ``[ceil(n_steps / r)]``. Raises :class:`ConfigError` (naming ``key``)
+    for ``r < 1`` or when fewer than :data:`MIN_STEPS` steps would remain.
+    """
+    ratio = exact_ratio(speed_ratio, key)
+    n_steps = int(n_steps)
+    # k * p // q < n  <=>  k < n * q / p  <=>  k <= ceil(n * q / p) - 1
+    p, q = ratio.numerator, ratio.denominator
+    count = -(-n_steps * q // p)
+    if count < MIN_STEPS:
+        raise ConfigError(
+            f"{key}: speed ratio {float(ratio):g} leaves {count} of {n_steps} steps; "
+            f"at least {MIN_STEPS} must remain (use a ratio <= {(n_steps - 1) / (MIN_STEPS - 1):g})"
+        )
+    k = np.arange(count, dtype=np.int64)
+    return (k * p) // q
+
+
+def phase_indices(indices: np.ndarray, delay_steps: int, key: str = "delay_steps") -> np.ndarray:
+    """Shift ``indices`` in time: ``d > 0`` prepends ``d`` copies of the first, ``d < 0`` drops ``|d|``.
+
+    Raises :class:`ConfigError` (naming ``key``) when the trim leaves fewer than
+    :data:`MIN_STEPS` steps.
+    """
+    if isinstance(delay_steps, bool) or not isinstance(delay_steps, (int, np.integer)):
+        raise ConfigError(f"{key}: delay must be an integer number of steps, got {delay_steps!r}")
+    indices = np.asarray(indices, dtype=np.int64)
+    d = int(delay_steps)
+    if d >= 0:
+        return np.concatenate([np.full(d, indices[0], dtype=np.int64), indices])
+    if len(indices) + d < MIN_STEPS:
+        raise ConfigError(
+            f"{key}: delay {d} trims {-d} steps from a sequence of {len(indices)}; "
+            f"at least {MIN_STEPS} must remain (use a delay >= {MIN_STEPS - len(indices)})"
+        )
+    return indices[-d:]
+
+
+def augment_indices(n_steps: int, speed_ratio: float, delay_steps: int) -> np.ndarray:
+    """Speed change, then phase shift (the delay counts steps of the sped-up sequence)."""
+    return phase_indices(speed_indices(n_steps, speed_ratio), delay_steps)
+
+
+def pad_to_length(
+    indices: np.ndarray, length: int, max_crop: int = 0, key: str = "length"
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Bring ``indices`` to ``length`` by repeating the last one; return ``(indices, mask, cropped)``.
+
+    ``mask`` (bool ``[length]``) is True on real steps, False on the end padding. A
+    sequence longer than ``length`` loses its last steps when at most ``max_crop`` are
+    over (``cropped`` says how many); otherwise :class:`ConfigError` naming ``key``.
+    """
+    indices = np.asarray(indices, dtype=np.int64)
+    length = int(length)
+    over = len(indices) - length
+    if over > max_crop:
+        raise ConfigError(
+            f"{key}: target length {length} is shorter than a sequence of {len(indices)} steps; "
+            f"use a length >= {len(indices) - max_crop}"
+        )
+    cropped = max(over, 0)
+    real = indices[: len(indices) - cropped]
+    out = np.empty(length, dtype=np.int64)
+    out[: len(real)] = real
+    out[len(real) :] = real[-1]
+    mask = np.zeros(length, dtype=bool)
+    mask[: len(real)] = True
+    return out, mask, cropped
+
+
+@dataclass(frozen=True)
+class GridEntry:
+    """One augmented sequence: which source, how, and the source steps it plays."""
+
+    source: int  # index into the list of sources
+    speed_ratio: float
+    delay_steps: int
+    steps: np.ndarray  # int64 [length] source step played at each output step
+    mask: np.ndarray  # bool [length] True on real steps
+    cropped_steps: int  # steps a delay pushed past the length and that were dropped
+
+
+def check_grid(values: Sequence, key: str, kind: str) -> list:
+    """A non-empty list of distinct values; :class:`ConfigError` naming ``key`` otherwise."""
+    if isinstance(values, (str, bytes)) or not isinstance(values, Sequence):
+        raise ConfigError(f"{key}: must be a list of {kind}, got {values!r}")
+    values = list(values)
+    if not values:
+        raise ConfigError(f"{key}: must list at least one {kind[:-1]}, got an empty list")
+    seen: dict = {}
+    for value in values:
+        canon = exact_ratio(value, key) if kind == "speed ratios" else value
+        if canon in seen:
+            raise ConfigError(f"{key}: duplicate entry {value!r} (entries must be distinct, got {values})")
+        seen[canon] = value
+    return values
+
+
+def augmentation_grid(
+    source_lengths: Sequence[int],
+    speed_ratios: Sequence[float],
+    delay_steps: Sequence[int],
+    length: int | None = None,
+    crop_delayed_tail: bool = True,
+    key: str = "augment",
+    length_key: str = "augment.length",
+) -> list[GridEntry]:
+    """The Cartesian product sources × ``speed_ratios`` × ``delay_steps`` (paper III-A, IV-B).
+
+    ``length`` defaults to the longest source. Entries come in nesting order: source
+    major, then ratio, then delay. ``key`` prefixes the config keys named in errors
+    (``<key>.speed_ratios``, ``<key>.delay_steps``); ``length_key`` names the length.
+    """
+    lengths = [int(n) for n in source_lengths]
+    if not lengths:
+        raise ConfigError(f"{key}: the source set is empty; at least one episode is needed")
+    ratios = check_grid(speed_ratios, f"{key}.speed_ratios", "speed ratios")
+    delays = check_grid(delay_steps, f"{key}.delay_steps", "delays")
+    for d in delays:
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)):
+            raise ConfigError(f"{key}.delay_steps: delays must be integers (steps), got {d!r}")
+    if length is None:
+        length = max(lengths)
+    if isinstance(length, bool) or not isinstance(length, (int, np.integer)) or length < MIN_STEPS:
+        raise ConfigError(f"{length_key}: must be an integer >= {MIN_STEPS} or null, got {length!r}")
+    entries = []
+    for s, n in enumerate(lengths):
+        for r in ratios:
+            fast = speed_indices(n, r, key=f"{key}.speed_ratios")
+            for d in delays:
+                shifted = phase_indices(fast, d, key=f"{key}.delay_steps")
+                max_crop = max(int(d), 0) if crop_delayed_tail else 0
+                try:
+                    steps, mask, cropped = pad_to_length(shifted, length, max_crop=max_crop, key=length_key)
+                except ConfigError as exc:
+                    raise ConfigError(f"{exc} (sequence: source {s}, speed ratio {r}, delay {d})") from None
+                entries.append(GridEntry(s, float(r), int(d), steps, mask, cropped))
+    return entries
