@@ -1,0 +1,370 @@
+"""A gymnasium env over the real follower arm and camera, with the twin's API.
+
+``HardwareGraspEnv`` has the same ``reset``/``step`` signatures, observation dict and
+action as :class:`movgrasp.world.ConveyorGraspEnv`, so the closed-loop evaluator runs
+on it unchanged (issue 8, "Hardware evaluation"); it runs in real time at 10 Hz.
+
+=========  ===============================  ============================================
+space      shape / dtype                    meaning
+=========  ===============================  ============================================
+action     float32 [5]                      joint targets j1..j4 [rad], gripper [m];
+                                            clipped to the calibrated limits and max_step
+image      uint8 [64, 128, 3]               camera frame, RGB (CameraConfig)
+joints     float32 [5]                      measured follower joints
+=========  ===============================  ============================================
+
+Start: ``reset`` connects (first time), asks the operator to set the lane, belt and
+object (``TrialOperator.prepare``), moves the arm to ``home`` at no more than
+``max_step`` per step, then reads the first observation. Step: the action is sent,
+the loop sleeps to the next 0.1 s tick, then the next observation is read (at step t
+the observation is read, then command t is sent -- the raw-log order). End:
+truncated after ``max_steps``; the operator then enters success (and a failure
+label) per trial (``TrialOperator.judge``), reported as ``info["is_success"]`` and
+``info["failure"]`` of the last step. Never terminated early.
+
+Watchdog: an action that arrives more than ``watchdog_s`` after the observation it
+answers (the step overran its period) is not sent; the arm holds its present
+position for that step and ``info["held"]`` is True. Overruns are counted and logged.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from movgrasp.errors import ConfigError, HardwareError
+
+log = logging.getLogger("movgrasp.hardware")
+
+FAILURE_LABELS = ("", "early", "late", "no_reach", "dropped", "knocked", "nan_action")
+
+
+class LoopTimer:
+    """Fixed-rate loop clock that reports overruns (LeRobot's record loop, 10 Hz here).
+
+    ``start()`` sets tick 0; ``wait()`` sleeps to the next tick and returns its time.
+    A step that ends after its tick is an overrun: it is counted, logged, and the next
+    tick is rescheduled one period from now (no burst of catch-up steps).
+    """
+
+    def __init__(self, period_s: float, clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep, name: str = "control loop") -> None:
+        if not period_s > 0:
+            raise ConfigError(f"period_s must be > 0, got {period_s}")
+        self.period_s = period_s
+        self.clock = clock
+        self.sleep = sleep
+        self.name = name
+        self.tick = 0.0
+        self.start_time = 0.0
+        self.overruns = 0
+        self.worst_s = 0.0
+        self.steps = 0
+
+    def start(self) -> float:
+        self.start_time = self.tick = self.clock()
+        self.steps = 0
+        return self.tick
+
+    def elapsed_in_step(self) -> float:
+        return self.clock() - self.tick
+
+    def wait(self) -> float:
+        self.steps += 1
+        deadline = self.tick + self.period_s
+        now = self.clock()
+        if now > deadline:
+            late = now - deadline
+            self.overruns += 1
+            self.worst_s = max(self.worst_s, late)
+            log.warning("%s: step %d overran its %.0f ms period by %.1f ms", self.name, self.steps,
+                        self.period_s * 1e3, late * 1e3)
+            self.tick = now
+        else:
+            self.sleep(deadline - now)
+            self.tick = deadline
+        return self.tick
+
+
+class TrialOperator(Protocol):
+    """The person at the belt: sets up each trial and says whether it succeeded."""
+
+    def prepare(self, trial: dict[str, Any]) -> None: ...
+
+    def judge(self, trial: dict[str, Any]) -> tuple[bool, str]: ...
+
+
+class KeyboardOperator:
+    """Asks on the terminal (``input_fn`` injectable)."""
+
+    def __init__(self, input_fn: Callable[[str], str] = input) -> None:
+        self.input_fn = input_fn
+
+    def prepare(self, trial: dict[str, Any]) -> None:
+        self.input_fn(
+            f"Trial {trial.get('trial', '?')}: lane {trial.get('lane', '?')}, belt {trial.get('profile', '?')}, "
+            f"object {trial.get('object', '?')} -- set the belt, place the object, press Enter to start "
+        )
+
+    def judge(self, trial: dict[str, Any]) -> tuple[bool, str]:
+        while True:
+            answer = self.input_fn("Grasp succeeded? [y/n] ").strip().lower()
+            if answer in ("y", "yes"):
+                return True, ""
+            if answer in ("n", "no"):
+                break
+        while True:
+            label = self.input_fn(f"Failure label ({'/'.join(FAILURE_LABELS[1:-1])}, Enter = none) ").strip()
+            if label in FAILURE_LABELS:
+                return False, label
+
+
+class CallbackOperator:
+    """An operator from two callables (``judge`` returns a bool or ``(bool, label)``)."""
+
+    def __init__(self, judge: Callable[[dict], Any], prepare: Callable[[dict], None] | None = None) -> None:
+        self._judge = judge
+        self._prepare = prepare
+
+    def prepare(self, trial: dict[str, Any]) -> None:
+        if self._prepare is not None:
+            self._prepare(trial)
+
+    def judge(self, trial: dict[str, Any]) -> tuple[bool, str]:
+        result = self._judge(trial)
+        if isinstance(result, tuple):
+            return bool(result[0]), str(result[1])
+        return bool(result), ""
+
+
+@dataclass
+class HardwareEnvConfig:
+    """conf/robot/hardware.yaml: ``env``."""
+
+    period_s: float = 0.1                 # control period (10 Hz, paper Sec. IV)
+    max_steps: int = 140                  # 14 s trials, as the twin
+    watchdog_s: float = 0.1               # an action later than this after its observation is not sent
+    home: tuple[float, ...] = (0.0, -1.05, 0.35, 0.70, 0.017)  # twin's "home" keyframe (ROBOTIS init, gripper open)
+    home_tolerance: float = 0.03          # reset waits until every joint is this close to home
+    home_timeout_s: float = 10.0          # ... or fails after this long
+    pad_gap_zero_m: float = 0.040         # finger-pad gap at gripper travel 0 (gap = this + 2 q, twin MJCF)
+
+    def __post_init__(self) -> None:
+        self.home = tuple(float(v) for v in self.home)
+        if len(self.home) != 5:
+            raise ConfigError(f"env.home must have 5 values (j1..j4 rad, gripper m), got {list(self.home)}")
+        if not self.period_s > 0 or self.max_steps < 1 or not self.watchdog_s > 0:
+            raise ConfigError("env.period_s and env.watchdog_s must be > 0 and env.max_steps >= 1")
+
+
+def move_to(robot, target, tolerance: float, timeout_s: float, timer: LoopTimer) -> np.ndarray:
+    """Drive ``robot`` to ``target`` through its rate-limited ``send``; returns the joints reached."""
+    target = np.asarray(target, dtype=np.float64)
+    sent_target = np.clip(target, robot.joint_low, robot.joint_high)
+    timer.start()
+    deadline = timer.clock() + timeout_s
+    while True:
+        joints = robot.read_joints()
+        if robot.dry_run or np.max(np.abs(joints - sent_target)) <= tolerance:
+            return joints
+        if timer.clock() > deadline:
+            worst = int(np.argmax(np.abs(joints - sent_target)))
+            raise HardwareError(
+                f"{robot.config.bus.name}: joint {robot.joint_names[worst]} did not reach {sent_target[worst]:+.3f} "
+                f"within {timeout_s:g} s (at {joints[worst]:+.3f}): check for an obstacle or a servo in error"
+            )
+        robot.send(target)
+        timer.wait()
+
+
+def _nominal_rpm(profile) -> float:
+    """Belt speed the operator was asked to set, when the profile names one (else NaN)."""
+    for key in ("rpm", "belt_rpm", "start_rpm"):
+        value = profile.get(key) if isinstance(profile, dict) else getattr(profile, key, None)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    return float("nan")
+
+
+def _spaces(lower: np.ndarray, upper: np.ndarray, image_shape):
+    from gymnasium import spaces
+
+    return (
+        spaces.Dict({
+            "image": spaces.Box(0, 255, shape=tuple(image_shape), dtype=np.uint8),
+            "joints": spaces.Box(-np.inf, np.inf, shape=(len(lower),), dtype=np.float32),
+        }),
+        spaces.Box(lower.astype(np.float32), upper.astype(np.float32), dtype=np.float32),
+    )
+
+
+try:
+    import gymnasium as _gym
+
+    _EnvBase = _gym.Env
+except ImportError:  # pragma: no cover
+    _EnvBase = object
+
+
+class HardwareGraspEnv(_EnvBase):
+    """Real-time env over a connected-on-demand follower (with its camera)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, robot, config: HardwareEnvConfig | None = None, operator: TrialOperator | None = None,
+                 clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep) -> None:
+        self.robot = robot
+        self.config = config or HardwareEnvConfig()
+        self.operator = operator or KeyboardOperator()
+        self.render_mode = "rgb_array"
+        self.timer = LoopTimer(self.config.period_s, clock, sleep, name="hardware env")
+        image = robot.observation_features.get("image", {"shape": (64, 128, 3)})["shape"]
+        self.observation_space, self.action_space = _spaces(robot.joint_low, robot.joint_high, image)
+        self._obs: dict[str, np.ndarray] | None = None
+        self._step = 0
+        self._trial: dict[str, Any] = {}
+        self.trials = 0
+        self.held_steps = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        options = dict(options or {})
+        self._trial = {
+            "trial": self.trials, "seed": seed, "lane": options.get("lane"),
+            "profile": options.get("profile"), "object": options.get("object"), "event": options.get("event"),
+        }
+        self.trials += 1
+        if not self.robot.is_connected:
+            self.robot.connect()
+        self.operator.prepare(self._trial)
+        move_to(self.robot, self.config.home, self.config.home_tolerance, self.config.home_timeout_s, self.timer)
+        self._step = 0
+        self.held_steps = 0
+        self.timer.overruns = 0
+        self._obs = self.robot.observe()
+        self.timer.start()
+        return self._obs, self._info(False, None, held=False)
+
+    def step(self, action):
+        if self._obs is None:
+            raise HardwareError("hardware env: step() before reset()")
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        nan_action = not np.isfinite(action).all()
+        held = nan_action or self.timer.elapsed_in_step() > self.config.watchdog_s
+        if held:
+            self.held_steps += 1
+            log.warning("hardware env: step %d %s; holding position", self._step,
+                        "got a NaN/Inf action" if nan_action else "overran its period")
+            sent = self.robot.hold()
+        else:
+            sent = self.robot.send(action)
+        self.timer.wait()
+        self._obs = self.robot.observe()
+        self._step += 1
+        truncated = self._step >= self.config.max_steps
+        info = self._info(False, sent, held=held)
+        if nan_action:
+            info["failure"] = "nan_action"
+        if truncated:
+            self.robot.hold()
+            success, failure = self.operator.judge(dict(self._trial, steps=self._step))
+            info["is_success"] = bool(success)
+            info["failure"] = "" if success else (failure or info["failure"])
+        return self._obs, 0.0, False, truncated, info
+
+    def _info(self, success: bool, sent, held: bool) -> dict[str, Any]:
+        """The world's info keys; what only the simulator knows (object state, tool
+        position) is NaN or False, success and failure come from the operator."""
+        nan3 = np.full(3, np.nan)
+        return {
+            "is_success": success,
+            "failure": "",
+            "time": self._step * self.config.period_s,
+            "belt_rpm": _nominal_rpm(self._trial.get("profile")),
+            "object_pos": nan3,
+            "object_vel": nan3.copy(),
+            "ee_pos": nan3.copy(),
+            "gripper_opening": float(self.config.pad_gap_zero_m + 2.0 * float(self._obs["joints"][4])),
+            "object_between_fingers": False,
+            "object_height": float("nan"),
+            "object_tipped": False,
+            "object_on_belt": True,
+            "lane_y": float("nan"),
+            "joints": self._obs["joints"].copy(),
+            "command_sent": None if sent is None else np.asarray(sent, dtype=np.float32),
+            "held": held,
+            "overruns": self.timer.overruns,
+            "held_steps": self.held_steps,
+            "backend": "hardware",
+        }
+
+    def render(self):
+        return None if self._obs is None else self._obs["image"]
+
+    def close(self) -> None:
+        self.robot.disconnect()
+
+
+# ----------------------------------------------------------------------------- config
+@dataclass
+class HardwareConfig:
+    """All of conf/robot/hardware.yaml, as dataclasses."""
+
+    follower: Any = None   # FollowerConfig
+    leader: Any = None     # LeaderConfig
+    camera: Any = None     # CameraConfig
+    env: HardwareEnvConfig = field(default_factory=HardwareEnvConfig)
+    calibrate: Any = None  # CalibrateConfig
+    record: Any = None     # RecordConfig
+    backend: str = "hardware"
+
+
+def _section(cls, raw: dict | None, key: str, **extra):
+    raw = dict(raw or {})
+    raw.update(extra)
+    try:
+        return cls(**raw)
+    except TypeError as exc:
+        raise ConfigError(f"robot.{key}: {exc} (see conf/robot/hardware.yaml for the allowed keys)") from None
+
+
+def hardware_config_from_dict(raw: dict) -> HardwareConfig:
+    """Build :class:`HardwareConfig` from the ``robot`` mapping (plain dict, e.g. from OmegaConf)."""
+    from movgrasp.robot.camera import CameraConfig
+    from movgrasp.robot.dynamixel.bus import BusConfig
+    from movgrasp.robot.dynamixel.calibration import CalibrateConfig
+    from movgrasp.robot.dynamixel.follower import FollowerConfig
+    from movgrasp.teleop.leader_follower import LeaderConfig, RecordConfig
+
+    if raw.get("backend", "hardware") != "hardware":
+        raise ConfigError(f"robot.backend is {raw.get('backend')!r}; this builder reads the 'hardware' backend")
+    period = float(raw.get("period_s", 0.1))
+    dry_run = bool(raw.get("dry_run", False))
+
+    def bus(key: str) -> BusConfig:
+        section = dict(raw.get(key) or {})
+        fields = {k: section.pop(k) for k in ("port", "baudrate", "ids", "model_number", "retries") if k in section}
+        return _section(BusConfig, fields, f"{key}", name=f"robot.{key}"), section
+
+    fbus, fsec = bus("follower")
+    lbus, lsec = bus("leader")
+    return HardwareConfig(
+        follower=_section(FollowerConfig, fsec, "follower", bus=fbus, period_s=period, dry_run=dry_run),
+        leader=_section(LeaderConfig, lsec, "leader", bus=lbus, dry_run=dry_run),
+        camera=_section(CameraConfig, raw.get("camera"), "camera"),
+        env=_section(HardwareEnvConfig, raw.get("env"), "env", period_s=period),
+        calibrate=_section(CalibrateConfig, raw.get("calibrate"), "calibrate"),
+        record=_section(RecordConfig, raw.get("record"), "record", period_s=period),
+    )
+
+
+def make_hardware_env(config: HardwareConfig, operator: TrialOperator | None = None) -> HardwareGraspEnv:
+    """The env of ``evaluate backend=hardware``: follower + camera from ``config``."""
+    from movgrasp.robot.camera import Camera
+    from movgrasp.robot.dynamixel.follower import DynamixelFollower
+
+    robot = DynamixelFollower(config.follower, camera=Camera(config.camera))
+    return HardwareGraspEnv(robot, config.env, operator)

@@ -1,0 +1,266 @@
+"""Leader-follower teaching on hardware (paper Sec. IV-A: bilateral-free teleoperation).
+
+The operator moves the *leader* arm by hand (torque off, read only); the *follower*
+(torque on) is commanded to the leader's joints at 10 Hz. Each step, in the raw-log
+order: read the camera frame and the follower's joints (observation t), read the
+leader, send the clipped command t to the follower, sleep to the next tick. The loop
+timer reports overruns; a step that overran its period holds the follower instead
+of sending a stale command (the watchdog), and what was actually sent is logged.
+
+Each episode is written with :func:`movgrasp.data.episode.write_episode` with
+``meta["source"] = "hardware"``. Episodes start and stop from the keyboard
+(:class:`KeyInput`, injectable): Enter starts the next episode, ``q`` quits; during
+an episode ``s`` + Enter stops it early (it is saved, shorter), otherwise it stops
+after ``episode_steps``. Before each episode the follower is brought to the leader's
+pose at ``max_step`` per step (not recorded).
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Protocol
+
+import numpy as np
+
+from movgrasp.data.episode import Episode, write_episode
+from movgrasp.errors import ConfigError, HardwareError
+from movgrasp.robot.dynamixel.bus import BusConfig, DynamixelBus
+from movgrasp.robot.dynamixel.calibration import JOINT_NAMES, Calibration, load_calibration
+from movgrasp.robot.dynamixel.follower import deferred_sigint
+from movgrasp.robot.dynamixel.tables import TorqueEnable
+from movgrasp.robot.hardware_env import LoopTimer, move_to
+
+log = logging.getLogger("movgrasp.hardware")
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("movgrasp")
+    except Exception:
+        return "unknown"
+
+
+# ----------------------------------------------------------------------------- leader
+@dataclass
+class LeaderConfig:
+    """The leader arm (conf/robot/hardware.yaml: ``leader``)."""
+
+    bus: BusConfig = field(default_factory=lambda: BusConfig(port="/dev/ttyUSB1", ids=(1, 2, 3, 4, 5), name="leader"))
+    calibration: str = "calibration/leader.json"
+    dry_run: bool = False   # never write, not even torque off (the leader must already be limp)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.bus, dict):
+            self.bus = BusConfig(**self.bus)
+        if len(self.bus.ids) != len(JOINT_NAMES):
+            raise ConfigError(f"{self.bus.name}.ids must list {len(JOINT_NAMES)} servos, got {list(self.bus.ids)}")
+
+
+class DynamixelLeader:
+    """The hand-moved arm: torque off, one Sync Read per step, joints in the twin's units."""
+
+    joint_names = JOINT_NAMES
+
+    def __init__(self, config: LeaderConfig, bus: DynamixelBus | None = None) -> None:
+        self.config = config
+        self.bus = bus if bus is not None else DynamixelBus(config.bus)
+        self._calibration: Calibration | None = None
+
+    @property
+    def calibration(self) -> Calibration:
+        if self._calibration is None:
+            self._calibration = load_calibration(self.config.calibration, expected_ids=self.config.bus.ids)
+        return self._calibration
+
+    @property
+    def is_connected(self) -> bool:
+        return self.bus.is_connected
+
+    def connect(self) -> None:
+        calibration = self.calibration
+        self.bus.connect()
+        try:
+            if self.config.dry_run:
+                on = [i for i in self.bus.ids if self.bus.read("torque_enable", i) != TorqueEnable.OFF]
+                if on:
+                    raise HardwareError(
+                        f"{self.config.bus.name} bus {self.config.bus.port}: torque is on for servo IDs {on} and "
+                        "dry-run never writes: power-cycle the leader arm so it can be moved by hand"
+                    )
+            else:
+                self.bus.write_all("torque_enable", [int(TorqueEnable.OFF)] * len(self.bus.ids))
+            calibration.to_units(self.bus.sync_read("present_position"))
+        except BaseException:
+            self.bus.close()
+            raise
+
+    def read(self) -> np.ndarray:
+        """Leader joints, float32 [5]."""
+        return self.calibration.to_units(self.bus.sync_read("present_position"))
+
+    def disconnect(self) -> None:
+        self.bus.close()
+
+
+# ----------------------------------------------------------------------------- keys
+class KeyInput(Protocol):
+    """Keyboard for episode control: ``wait`` blocks for a line, ``poll`` does not."""
+
+    def wait(self, prompt: str) -> str: ...
+
+    def poll(self) -> str | None: ...
+
+
+class TerminalKeys:
+    """Lines from ``input_fn`` (stdin by default), read by a background thread."""
+
+    def __init__(self, input_fn: Callable[[], str] | None = None, print_fn: Callable[[str], None] = print) -> None:
+        self._input = input_fn or sys.stdin.readline
+        self._print = print_fn
+        self._lines: queue.Queue[str] = queue.Queue()
+        self._thread = threading.Thread(target=self._read, name="keys", daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while True:
+            try:
+                line = self._input()
+            except (EOFError, OSError, ValueError):
+                line = ""
+            if line == "" and self._input is sys.stdin.readline:
+                self._lines.put("q")  # stdin closed
+                return
+            self._lines.put(line.strip())
+
+    def wait(self, prompt: str) -> str:
+        self._print(prompt)
+        return self._lines.get()
+
+    def poll(self) -> str | None:
+        try:
+            return self._lines.get_nowait()
+        except queue.Empty:
+            return None
+
+
+# ----------------------------------------------------------------------------- record
+@dataclass
+class RecordConfig:
+    """conf/robot/hardware.yaml: ``record``."""
+
+    out_dir: str = "data/raw/hardware"      # where episodes are written (add it with `dvc add`)
+    episode_steps: int = 140                # 14 s at 10 Hz, the sim logs' length (augment needs equal lengths)
+    period_s: float = 0.1                   # control period (10 Hz)
+    watchdog_s: float = 0.1                 # a command later than this after its observation is not sent
+    lanes: tuple[str, ...] = ("A", "C", "E")  # one episode per entry, in order (taught lanes, paper)
+    condition: str = "fixed-50"             # belt condition the operator runs (paper: slowest, 50 rpm)
+    object: str = "red_cylinder"
+    operator: str = "leader-follower"
+    sync_tolerance: float = 0.05            # follower within this of the leader before recording starts
+    sync_timeout_s: float = 10.0
+    file_pattern: str = "hardware_{index:03d}_lane{lane}.npz"
+    start_index: int = 0
+
+    def __post_init__(self) -> None:
+        self.lanes = tuple(str(v) for v in self.lanes)
+        if self.episode_steps < 2 or not self.period_s > 0 or not self.watchdog_s > 0:
+            raise ConfigError("record.episode_steps must be >= 2, record.period_s and record.watchdog_s > 0")
+        if not self.lanes:
+            raise ConfigError("record.lanes is empty: list one lane per episode, e.g. [A, C, E]")
+
+
+def record_episode(leader, follower, config: RecordConfig, keys: KeyInput, timer: LoopTimer,
+                   meta: dict) -> Episode:
+    """One mirrored episode at ``config.period_s``; returns it (not yet written)."""
+    images, joints, commands, stamps = [], [], [], []
+    held = 0
+    stopped_by = "length"
+    timer.overruns = 0
+    t0 = timer.start()
+    for step in range(config.episode_steps):
+        obs = follower.observe()                      # observation t (camera, then one Sync Read)
+        target = leader.read()                        # one Sync Read on the leader bus
+        if timer.elapsed_in_step() > config.watchdog_s:
+            held += 1
+            log.warning("teleop: step %d overran its period; the follower holds its position", step)
+            sent = follower.hold()
+        else:
+            sent = follower.send(target)              # command t, clipped (one Sync Write)
+        images.append(obs["image"])
+        joints.append(obs["joints"])
+        commands.append(sent)
+        stamps.append(timer.tick - t0)
+        if keys.poll() in ("s", "S"):
+            stopped_by = "key"
+            break
+        if step + 1 < config.episode_steps:
+            timer.wait()
+    follower.hold()
+    meta = dict(meta, overruns=timer.overruns, held_steps=held, stopped_by=stopped_by, steps=len(images))
+    return Episode(
+        images=np.stack(images).astype(np.uint8),
+        joints=np.stack(joints).astype(np.float32),
+        commands=np.stack(commands).astype(np.float32),
+        timestamps=np.asarray(stamps, dtype=np.float64),
+        meta=meta,
+    )
+
+
+def record_episodes(leader, follower, config: RecordConfig, keys: KeyInput | None = None,
+                    clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep,
+                    print_fn: Callable[[str], None] = print) -> list[Path]:
+    """Record one episode per ``config.lanes`` entry; returns the files written.
+
+    Torque goes off on return, on any exception and on Ctrl-C (``finally``).
+    """
+    keys = keys if keys is not None else TerminalKeys()
+    timer = LoopTimer(config.period_s, clock, sleep, name="teleop")
+    written: list[Path] = []
+    try:
+        leader.connect()
+        follower.connect()
+        for k, lane in enumerate(config.lanes):
+            index = config.start_index + k
+            answer = keys.wait(
+                f"Episode {index}: lane {lane}, belt {config.condition}, object {config.object}. "
+                "Enter = start (s + Enter stops early), q = quit"
+            )
+            if answer.strip().lower() == "q":
+                break
+            move_to(follower, leader.read(), config.sync_tolerance, config.sync_timeout_s, timer)
+            meta = {
+                "source": "hardware",
+                "lane": lane,
+                "condition": config.condition,
+                "object": config.object,
+                "operator": config.operator,
+                "seed": None,
+                "fps": 1.0 / config.period_s,
+                "version": _version(),
+                "episode": index,
+                "dry_run": bool(follower.dry_run),
+                "follower_calibration": str(follower.config.calibration),
+                "leader_calibration": str(leader.config.calibration),
+                "joint_names": list(JOINT_NAMES),
+            }
+            episode = record_episode(leader, follower, config, keys, timer, meta)
+            if episode.length < 2:
+                print_fn(f"episode {index}: only {episode.length} step recorded; not written")
+                continue
+            path = Path(config.out_dir) / config.file_pattern.format(index=index, lane=lane)
+            write_episode(path, episode)
+            written.append(path)
+            print_fn(f"episode {index}: {episode.length} steps, {episode.meta['overruns']} overruns -> {path}")
+    finally:
+        with deferred_sigint():
+            follower.disconnect()
+            leader.disconnect()
+    return written

@@ -1,0 +1,85 @@
+"""Fixtures for the hardware backend: emulated XM430 buses on pseudo-terminals, a
+calibration file matching them, and a small video file for the camera."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from movgrasp.robot.base import JOINT_NAMES
+from movgrasp.robot.dynamixel.calibration import Calibration, JointCalibration, save_calibration
+from xm430_emulator import EmulatedXM430Bus
+
+FOLLOWER_IDS = (11, 12, 13, 14, 15)
+LEADER_IDS = (1, 2, 3, 4, 5)
+RAD = 2 * math.pi / 4096
+GRIPPER_M_PER_TICK = 0.0275 / 1000  # closed..open stroke over 1000 ticks
+#: Limits of the twin's actuators (open_manipulator_x.xml), j1 narrowed to stay in 0..4095.
+LIMITS = ((-3.0, 3.0), (-1.5, 1.5), (-1.5, 1.4), (-1.7, 1.97), (-0.010, 0.0175))
+
+
+def make_calibration(ids, arm="follower") -> Calibration:
+    joints = []
+    for k, (name, dxl_id) in enumerate(zip(JOINT_NAMES, ids)):
+        upt = GRIPPER_M_PER_TICK if name == "gripper" else RAD
+        joints.append(JointCalibration(name=name, id=dxl_id, zero_ticks=2048.0, direction=1 if k != 2 else -1,
+                                       units_per_tick=upt, min=LIMITS[k][0], max=LIMITS[k][1],
+                                       unit="m" if name == "gripper" else "rad"))
+    return Calibration(joints=joints, arm=arm)
+
+
+def wait_until(predicate, timeout=3.0):
+    """The emulator answers from its own thread; give it a moment."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.005)
+    return predicate()
+
+
+def torque_is_off(emu) -> bool:
+    return all(emu.get(i, "torque_enable") == 0 for i in emu.tables)
+
+
+@pytest.fixture
+def emulated_bus():
+    """Factory: ``emulated_bus(ids, **kw)`` -> a running :class:`EmulatedXM430Bus`."""
+    buses = []
+
+    def make(ids=FOLLOWER_IDS, **kwargs):
+        bus = EmulatedXM430Bus(ids, **kwargs)
+        buses.append(bus)
+        return bus
+
+    yield make
+    for bus in buses:
+        bus.close()
+
+
+@pytest.fixture
+def calibration_files(tmp_path):
+    follower = save_calibration(tmp_path / "follower.json", make_calibration(FOLLOWER_IDS))
+    leader = save_calibration(tmp_path / "leader.json", make_calibration(LEADER_IDS, arm="leader"))
+    return follower, leader
+
+
+@pytest.fixture(scope="session")
+def video_file(tmp_path_factory) -> Path:
+    """A 12-frame 160x120 MJPG video: left half pure red, right half pure blue (BGR on disk)."""
+    path = tmp_path_factory.mktemp("video") / "belt.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (160, 120))
+    assert writer.isOpened()
+    for k in range(12):
+        frame = np.zeros((120, 160, 3), np.uint8)
+        frame[:, :80] = (0, 0, 255)   # red in BGR
+        frame[:, 80:] = (255, 0, 0)   # blue in BGR
+        frame[:8, :8] = 10 * k        # a frame counter in the corner
+        writer.write(frame)
+    writer.release()
+    return path
