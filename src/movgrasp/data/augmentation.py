@@ -87,7 +87,7 @@ def speed_indices(n_steps: int, speed_ratio: float, key: str = "speed_ratio") ->
     if count < MIN_STEPS:
         raise ConfigError(
             f"{key}: speed ratio {float(ratio):g} leaves {count} of {n_steps} steps; "
-            f"at least {MIN_STEPS} must remain (use a ratio <= {(n_steps - 1) / (MIN_STEPS - 1):g})"
+            f"at least {MIN_STEPS} must remain (use a ratio < {n_steps / (MIN_STEPS - 1):g})"
         )
     k = np.arange(count, dtype=np.int64)
     return (k * p) // q
@@ -173,6 +173,16 @@ def check_grid(values: Sequence, key: str, kind: str) -> list:
     return values
 
 
+def check_spec(speed_ratios: Sequence[float], delay_steps: Sequence[int], key: str) -> tuple[list, list]:
+    """Validate a grid's ratios (distinct, >= 1) and delays (distinct integers); errors name ``key``."""
+    ratios = check_grid(speed_ratios, f"{key}.speed_ratios", "speed ratios")
+    for d in delay_steps if isinstance(delay_steps, Sequence) and not isinstance(delay_steps, str) else ():
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)):
+            raise ConfigError(f"{key}.delay_steps: delays must be integers (steps), got {d!r}")
+    delays = check_grid(delay_steps, f"{key}.delay_steps", "delays")
+    return ratios, delays
+
+
 def augmentation_grid(
     source_lengths: Sequence[int],
     speed_ratios: Sequence[float],
@@ -191,11 +201,7 @@ def augmentation_grid(
     lengths = [int(n) for n in source_lengths]
     if not lengths:
         raise ConfigError(f"{key}: the source set is empty; at least one episode is needed")
-    ratios = check_grid(speed_ratios, f"{key}.speed_ratios", "speed ratios")
-    delays = check_grid(delay_steps, f"{key}.delay_steps", "delays")
-    for d in delays:
-        if isinstance(d, bool) or not isinstance(d, (int, np.integer)):
-            raise ConfigError(f"{key}.delay_steps: delays must be integers (steps), got {d!r}")
+    ratios, delays = check_spec(speed_ratios, delay_steps, key)
     if length is None:
         length = max(lengths)
     if isinstance(length, bool) or not isinstance(length, (int, np.integer)) or length < MIN_STEPS:
@@ -213,3 +219,73 @@ def augmentation_grid(
                     raise ConfigError(f"{exc} (sequence: source {s}, speed ratio {r}, delay {d})") from None
                 entries.append(GridEntry(s, float(r), int(d), steps, mask, cropped))
     return entries
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    """One dataset to build (``conf/augment/default.yaml``, e.g. ``augment.proposed``).
+
+    ``source`` names a folder of raw logs under :attr:`AugmentConfig.input_dir` (a teach
+    set: ``slow`` or ``manual``). The default grid (ratio 1, delay 0) copies the logs
+    unchanged, which is the ``conventional`` dataset.
+    """
+
+    source: str
+    speed_ratios: tuple[float, ...] = (1.0,)
+    delay_steps: tuple[int, ...] = (0,)
+
+
+#: The datasets the stage builds, in this order (paper IV-B).
+DATASET_NAMES = ("proposed", "conventional", "test")
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """The ``augment`` config group (paper IV-B values are the defaults in ``conf/augment/default.yaml``)."""
+
+    proposed: DatasetSpec = DatasetSpec("slow", (1.0, 1.5, 2.0), (0, 10, 20))
+    conventional: DatasetSpec = DatasetSpec("manual")
+    test: DatasetSpec = DatasetSpec("slow", (1.25, 1.75), (5, 15))
+    length: int | None = 140  # steps per sequence; null = longest source
+    crop_delayed_tail: bool = True  # a delay shifts inside the window: drop steps it pushes past `length`
+    fps: float = 10.0  # control rate of the sources and of the output time grid [Hz]
+    input_dir: str = "data/raw"  # raw logs, one folder per teach set
+    output_dir: str = "data/datasets"  # <name>.npz per dataset + summary.json
+    figure: str | None = "reports/figures/augmentation.png"  # Fig. 2; null skips it
+    figure_joint: int = 1  # joint drawn in the figure (0-based; 1 = j2, the shoulder)
+
+    def datasets(self) -> dict[str, DatasetSpec]:
+        return {name: getattr(self, name) for name in DATASET_NAMES}
+
+
+def augment_config_from_dict(values: dict) -> AugmentConfig:
+    """Build :class:`AugmentConfig` from the plain ``augment`` mapping; unknown keys are errors."""
+    import dataclasses
+
+    if not isinstance(values, dict):
+        raise ConfigError(f"augment: must be a mapping, got {type(values).__name__}")
+    allowed = {f.name for f in dataclasses.fields(AugmentConfig)}
+    unknown = sorted(set(values) - allowed)
+    if unknown:
+        raise ConfigError(f"augment: unknown keys {unknown} (allowed: {', '.join(sorted(allowed))})")
+    kwargs = {}
+    spec_fields = {f.name for f in dataclasses.fields(DatasetSpec)}
+    for key, value in values.items():
+        if key in DATASET_NAMES:
+            if not isinstance(value, dict):
+                raise ConfigError(f"augment.{key}: must be a mapping with keys {sorted(spec_fields)}")
+            bad = sorted(set(value) - spec_fields)
+            if bad:
+                raise ConfigError(f"augment.{key}: unknown keys {bad} (allowed: {', '.join(sorted(spec_fields))})")
+            if "source" not in value:
+                raise ConfigError(f"augment.{key}.source: missing (a folder of augment.input_dir, e.g. slow)")
+            spec = dict(value)
+            for name in ("speed_ratios", "delay_steps"):
+                if name in spec:
+                    if not isinstance(spec[name], (list, tuple)):
+                        raise ConfigError(f"augment.{key}.{name}: must be a list, got {spec[name]!r}")
+                    spec[name] = tuple(spec[name])
+            kwargs[key] = DatasetSpec(**spec)
+        else:
+            kwargs[key] = value
+    return AugmentConfig(**kwargs)

@@ -1,0 +1,519 @@
+"""Training datasets: augmented sequences stored as indices into unique source frames.
+
+One ``.npz`` per dataset (``proposed``, ``conventional``, ``test``; paper IV-B), written by
+the ``augment`` stage. Augmentation (section III-A, :mod:`movgrasp.data.augmentation`)
+only re-indexes the steps of the source logs, so each source frame is stored once in
+``frames`` and every sequence step points at one through ``frame_index``:
+
+===============  ========  ===============  ===============================================
+key              dtype     shape            meaning
+===============  ========  ===============  ===============================================
+``frames``       uint8     [F, H, W, 3]     every step of every source log, in source order
+                                            (source s owns rows ``frame_offset``...)
+``frame_index``  int32     [N, T]           row of ``frames`` seen at each sequence step
+``joints``       float32   [N, T, 5]        measured joints at each step
+``commands``     float32   [N, T, 5]        command sent at each step (the training target)
+``mask``         bool      [N, T]           True on real steps, False on the end padding
+``source``       int32     [N]              source log of each sequence (``meta.sources``)
+``speed_ratio``  float32   [N]              speed ratio applied (1 = taught speed)
+``delay_steps``  int32     [N]              phase shift in steps (> 0 later, < 0 earlier)
+``meta``         str (0-d) JSON object      ``name``, ``fps``, ``length``, ``sources``
+                                            (``file``, ``steps``, ``frame_offset``, ``meta``),
+                                            ``config``, ``cropped_steps`` [N], ``format``
+===============  ========  ===============  ===============================================
+
+Step t of a sequence is played at ``t / fps`` seconds (the 10 Hz grid). Files never hold
+pickles; :func:`load_dataset` validates every key and names the file and key in errors.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+import numpy as np
+
+from movgrasp.data.augmentation import MIN_STEPS, AugmentConfig, DatasetSpec, augmentation_grid, check_spec
+from movgrasp.data.episode import JOINT_DIM, Episode, list_episodes, read_episode
+from movgrasp.errors import ConfigError, DataFormatError, UpstreamMissingError
+from movgrasp.io import atomic_path, write_json
+
+#: Version of the file layout documented above, stored as ``meta["format"]``.
+FORMAT_VERSION = 1
+
+KEYS = ("frames", "frame_index", "joints", "commands", "mask", "source", "speed_ratio", "delay_steps", "meta")
+_DTYPES = {
+    "frames": np.dtype(np.uint8),
+    "frame_index": np.dtype(np.int32),
+    "joints": np.dtype(np.float32),
+    "commands": np.dtype(np.float32),
+    "mask": np.dtype(bool),
+    "source": np.dtype(np.int32),
+    "speed_ratio": np.dtype(np.float32),
+    "delay_steps": np.dtype(np.int32),
+}
+_META_KEYS = ("name", "fps", "length", "sources", "config", "cropped_steps", "format")
+
+
+@dataclass
+class SequenceBatch:
+    """Sequences ``ids`` with the frames they use gathered once (for encoding each frame once).
+
+    ``frames[frame_index[b, t]]`` is the image of sequence ``ids[b]`` at step t; ``frames``
+    holds each distinct source frame of the batch once, so an image encoder runs on
+    ``U <= B * T`` images and its features are gathered with ``frame_index``.
+    """
+
+    ids: np.ndarray  # int64 [B] sequence numbers in the dataset
+    frames: np.ndarray  # uint8 [U, H, W, 3] distinct frames used by the batch
+    frame_index: np.ndarray  # int64 [B, T] row of ``frames`` at each step
+    joints: np.ndarray  # float32 [B, T, 5]
+    commands: np.ndarray  # float32 [B, T, 5]
+    mask: np.ndarray  # bool [B, T]
+
+
+@dataclass
+class SequenceDataset:
+    """An augmented dataset (module docstring has the format); ``N`` sequences of ``T`` steps."""
+
+    frames: np.ndarray
+    frame_index: np.ndarray
+    joints: np.ndarray
+    commands: np.ndarray
+    mask: np.ndarray
+    source: np.ndarray
+    speed_ratio: np.ndarray
+    delay_steps: np.ndarray
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.frame_index.shape[0])
+
+    @property
+    def length(self) -> int:
+        """Steps per sequence, T."""
+        return int(self.frame_index.shape[1])
+
+    @property
+    def name(self) -> str:
+        return str(self.meta.get("name", ""))
+
+    @property
+    def fps(self) -> float:
+        return float(self.meta["fps"])
+
+    @property
+    def timestamps(self) -> np.ndarray:
+        """float64 [T]: step t is played at ``t / fps`` seconds (the rewritten time grid)."""
+        return np.arange(self.length, dtype=np.float64) / self.fps
+
+    def images(self, i: int) -> np.ndarray:
+        """uint8 [T, H, W, 3]: the image seen at each step of sequence ``i`` (a copy)."""
+        return self.frames[self.frame_index[i]]
+
+    def iter_sequences(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """Yield ``(frame_index [T], joints [T, 5], commands [T, 5], mask [T])`` per sequence.
+
+        Images are not copied: index ``self.frames`` (or features computed once per row of
+        it) with ``frame_index``.
+        """
+        for i in range(len(self)):
+            yield self.frame_index[i], self.joints[i], self.commands[i], self.mask[i]
+
+    def batch(self, ids: Sequence[int] | np.ndarray) -> SequenceBatch:
+        """Gather sequences ``ids`` with each distinct frame they use once (:class:`SequenceBatch`)."""
+        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+        used, local = np.unique(self.frame_index[ids], return_inverse=True)
+        return SequenceBatch(
+            ids=ids,
+            frames=self.frames[used],
+            frame_index=local.reshape(len(ids), self.length).astype(np.int64),
+            joints=self.joints[ids],
+            commands=self.commands[ids],
+            mask=self.mask[ids],
+        )
+
+    def validate(self, where: str = "dataset") -> "SequenceDataset":
+        """Check every documented invariant; raise :class:`DataFormatError` naming ``where`` and the key."""
+        for key, dtype in _DTYPES.items():
+            value = getattr(self, key)
+            if not isinstance(value, np.ndarray):
+                raise DataFormatError(f"{where}: key '{key}' must be a numpy array, got {type(value).__name__}")
+            if value.dtype != dtype:
+                raise DataFormatError(f"{where}: key '{key}' has dtype {value.dtype}, expected {dtype}")
+        if self.frames.ndim != 4 or self.frames.shape[0] < 1 or self.frames.shape[3] != 3:
+            raise DataFormatError(f"{where}: key 'frames' has shape {self.frames.shape}, expected [F >= 1, H, W, 3]")
+        if self.frame_index.ndim != 2:
+            raise DataFormatError(f"{where}: key 'frame_index' has shape {self.frame_index.shape}, expected [N, T]")
+        n, t = self.frame_index.shape
+        if n < 1 or t < MIN_STEPS:
+            raise DataFormatError(
+                f"{where}: key 'frame_index' has shape {self.frame_index.shape}; "
+                f"need at least 1 sequence of at least {MIN_STEPS} steps"
+            )
+        expected = {
+            "joints": (n, t, JOINT_DIM),
+            "commands": (n, t, JOINT_DIM),
+            "mask": (n, t),
+            "source": (n,),
+            "speed_ratio": (n,),
+            "delay_steps": (n,),
+        }
+        for key, shape in expected.items():
+            if getattr(self, key).shape != shape:
+                raise DataFormatError(f"{where}: key '{key}' has shape {getattr(self, key).shape}, expected {list(shape)}")
+        for key in ("joints", "commands", "speed_ratio"):
+            if not np.isfinite(getattr(self, key)).all():
+                raise DataFormatError(f"{where}: key '{key}' holds NaN or Inf")
+        if (self.speed_ratio < 1).any():
+            raise DataFormatError(f"{where}: key 'speed_ratio' holds values < 1 (only down-sampling is allowed)")
+        self._validate_meta(where, t)
+        sources = self.meta["sources"]
+        if self.source.min() < 0 or self.source.max() >= len(sources):
+            raise DataFormatError(f"{where}: key 'source' holds indices outside [0, {len(sources)}) (meta.sources)")
+        lo = np.array([s["frame_offset"] for s in sources], dtype=np.int64)[self.source][:, None]
+        hi = lo + np.array([s["steps"] for s in sources], dtype=np.int64)[self.source][:, None]
+        if (self.frame_index < lo).any() or (self.frame_index >= hi).any():
+            raise DataFormatError(
+                f"{where}: key 'frame_index' points outside the frames of its source "
+                "(meta.sources[source].frame_offset + [0, steps))"
+            )
+        real = self.mask.sum(axis=1)
+        prefix = np.arange(t)[None, :] < real[:, None]
+        if (self.mask != prefix).any() or (real < MIN_STEPS).any():
+            raise DataFormatError(
+                f"{where}: key 'mask' must be True on the first real steps (at least {MIN_STEPS}) "
+                "and False on the end padding only"
+            )
+        last = real - 1
+        rows = np.arange(n)
+        for key in ("frame_index", "joints", "commands"):
+            value = getattr(self, key)
+            tail = value[rows, last][:, None]
+            if ((value != tail) & ~self.mask.reshape(n, t, *([1] * (value.ndim - 2)))).any():
+                raise DataFormatError(f"{where}: key '{key}' is not the last real step repeated on the end padding")
+        return self
+
+    def _validate_meta(self, where: str, t: int) -> None:
+        meta = self.meta
+        if not isinstance(meta, dict):
+            raise DataFormatError(f"{where}: key 'meta' must be a JSON object")
+        for key in _META_KEYS:
+            if key not in meta:
+                raise DataFormatError(f"{where}: key 'meta' lacks '{key}' (expected: {', '.join(_META_KEYS)})")
+        if meta["format"] != FORMAT_VERSION:
+            raise DataFormatError(f"{where}: meta.format is {meta['format']!r}; this reader knows {FORMAT_VERSION}")
+        if not isinstance(meta["name"], str):
+            raise DataFormatError(f"{where}: meta.name must be a string")
+        fps = meta["fps"]
+        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not fps > 0:
+            raise DataFormatError(f"{where}: meta.fps must be a positive number, got {fps!r}")
+        if meta["length"] != t:
+            raise DataFormatError(f"{where}: meta.length is {meta['length']!r} but sequences have {t} steps")
+        sources = meta["sources"]
+        if not isinstance(sources, list) or not sources:
+            raise DataFormatError(f"{where}: meta.sources must be a non-empty list")
+        for j, entry in enumerate(sources):
+            ok = (
+                isinstance(entry, dict)
+                and isinstance(entry.get("file"), str)
+                and isinstance(entry.get("meta"), dict)
+                and all(_is_int(entry.get(k)) for k in ("steps", "frame_offset"))
+            )
+            if not ok:
+                raise DataFormatError(
+                    f"{where}: meta.sources[{j}] must be {{file: str, steps: int, frame_offset: int, meta: {{}}}}"
+                )
+            rows = self.frames.shape[0]
+            if entry["frame_offset"] < 0 or entry["steps"] < 1 or entry["frame_offset"] + entry["steps"] > rows:
+                raise DataFormatError(f"{where}: meta.sources[{j}] frames lie outside key 'frames' ({rows} rows)")
+        cropped = meta["cropped_steps"]
+        if not isinstance(cropped, list) or len(cropped) != len(self.frame_index):
+            raise DataFormatError(f"{where}: meta.cropped_steps must list one integer per sequence")
+        if not isinstance(meta["config"], dict):
+            raise DataFormatError(f"{where}: meta.config must be a JSON object")
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def save_dataset(path: str | Path, ds: SequenceDataset) -> Path:
+    """Validate ``ds`` and write it atomically to ``path`` (format in the module docstring)."""
+    path = Path(path)
+    ds.validate(str(path))
+    try:
+        meta = json.dumps(ds.meta, sort_keys=True, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise DataFormatError(f"{path}: key 'meta' is not JSON-serialisable: {exc}") from None
+    arrays = {key: getattr(ds, key) for key in _DTYPES}
+    # np.savez straight into the atomic temp file: no second in-memory copy of the archive
+    with atomic_path(path, suffix=".npz") as tmp:
+        np.savez(tmp, allow_pickle=False, meta=np.array(meta), **arrays)
+    return path
+
+
+def load_dataset(path: str | Path) -> SequenceDataset:
+    """Read and validate a dataset file; errors name the file and the key."""
+    path = Path(path)
+    where = str(path)
+    if not path.is_file():
+        raise DataFormatError(f"{where}: no such file")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise DataFormatError(f"{where}: not an .npz archive ({exc})") from None
+    expected = {f"{key}.npy" for key in KEYS}
+    for key in KEYS:
+        if f"{key}.npy" not in names:
+            raise DataFormatError(f"{where}: missing key '{key}' (expected keys: {', '.join(KEYS)})")
+    extra = sorted(names - expected)
+    if extra:
+        raise DataFormatError(f"{where}: unexpected entries {extra} (expected keys: {', '.join(KEYS)})")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {key: data[key] for key in KEYS}
+    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
+        raise DataFormatError(f"{where}: unreadable npz ({' '.join(str(exc).split())})") from None
+    meta_raw = arrays.pop("meta")
+    if meta_raw.dtype.kind != "U" or meta_raw.ndim != 0:
+        raise DataFormatError(f"{where}: key 'meta' must be a 0-d JSON string, got {meta_raw.dtype} {meta_raw.shape}")
+    try:
+        meta = json.loads(str(meta_raw))
+    except json.JSONDecodeError as exc:
+        raise DataFormatError(f"{where}: key 'meta' is not valid JSON ({exc})") from None
+    return SequenceDataset(meta=meta, **arrays).validate(where)
+
+
+# ---------------------------------------------------------------------------------------
+# Building datasets from raw teaching logs
+
+
+def _images_header(path: Path) -> tuple[int, ...]:
+    """Shape of ``images`` in a raw log, read from the npy header without loading data."""
+    try:
+        with zipfile.ZipFile(path) as archive, archive.open("images.npy") as fh:
+            version = np.lib.format.read_magic(fh)
+            reader = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
+            if version not in reader:
+                raise ValueError(f"unsupported npy version {version}")
+            shape, _, _ = reader[version](fh)
+    except (KeyError, ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
+        raise DataFormatError(f"{path}: key 'images' is missing or unreadable ({exc})") from None
+    return tuple(int(x) for x in shape)
+
+
+@dataclass
+class SourceSet:
+    """The raw logs of one teach set, concatenated: step t of log s is row ``offsets[s] + t``."""
+
+    files: list[Path]  # the logs, sorted by name
+    frames: np.ndarray  # uint8 [F, H, W, 3]
+    joints: np.ndarray  # float32 [F, 5]
+    commands: np.ndarray  # float32 [F, 5]
+    lengths: list[int]  # steps per log
+    metas: list[dict[str, Any]]  # each log's meta
+
+    @property
+    def offsets(self) -> np.ndarray:
+        return np.concatenate([[0], np.cumsum(self.lengths)[:-1]]).astype(np.int64)
+
+    @classmethod
+    def from_episodes(cls, files: Sequence[str | Path], episodes: Sequence[Episode]) -> "SourceSet":
+        """Concatenate in-memory episodes (``files`` name them in errors and in the metadata)."""
+        files = [Path(f) for f in files]
+        if len(files) != len(episodes):
+            raise ConfigError(f"SourceSet: {len(files)} file names for {len(episodes)} episodes")
+        if not episodes:
+            return cls(files, np.zeros((0, 1, 1, 3), np.uint8), np.zeros((0, JOINT_DIM), np.float32),
+                       np.zeros((0, JOINT_DIM), np.float32), [], [])
+        for path, ep in zip(files, episodes):
+            _check_same(path, ep.length, tuple(ep.images.shape[1:]), files[0], episodes[0].length,
+                        tuple(episodes[0].images.shape[1:]), "augment")
+        return cls(
+            files,
+            np.concatenate([ep.images for ep in episodes]),
+            np.concatenate([ep.joints for ep in episodes]),
+            np.concatenate([ep.commands for ep in episodes]),
+            [ep.length for ep in episodes],
+            [ep.meta for ep in episodes],
+        )
+
+
+def _check_same(path, steps, image_shape, first_path, first_steps, first_shape, key) -> None:
+    if steps != first_steps:
+        raise DataFormatError(
+            f"{path}: {steps} steps but {Path(first_path).name} has {first_steps}; "
+            f"all sources of {key} must have the same length"
+        )
+    if image_shape != first_shape:
+        raise DataFormatError(
+            f"{path}: images of size {list(image_shape)} but {Path(first_path).name} has {list(first_shape)}; "
+            f"all sources of {key} must have the same image size"
+        )
+
+
+def load_sources(folder: str | Path, key: str = "augment") -> SourceSet:
+    """Read every raw log in ``folder`` (sorted by name) into one :class:`SourceSet`.
+
+    All logs must share length and image size (checked from the file headers before any
+    image is read); each log is copied into one preallocated frame buffer as it is read,
+    so memory peaks near the size of the frames. Raises :class:`UpstreamMissingError` if
+    the folder is absent, :class:`DataFormatError` naming the folder when it holds no log
+    and naming the file that differs from the first.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise UpstreamMissingError(str(folder), "teach")
+    files = list_episodes(folder)
+    if not files:
+        raise DataFormatError(f"{folder}: no teaching logs (*.npz) for {key}; the source set is empty")
+    headers = [_images_header(p) for p in files]
+    for path, shape in zip(files, headers):
+        if len(shape) != 4:
+            read_episode(path)  # names the problem
+        _check_same(path, shape[0], shape[1:], files[0], headers[0][0], headers[0][1:], key)
+    steps, image_shape = headers[0][0], headers[0][1:]
+    total = steps * len(files)
+    frames = np.empty((total, *image_shape), dtype=np.uint8)
+    joints = np.empty((total, JOINT_DIM), dtype=np.float32)
+    commands = np.empty((total, JOINT_DIM), dtype=np.float32)
+    metas = []
+    for s, path in enumerate(files):
+        ep = read_episode(path, image_shape=image_shape)
+        rows = slice(s * steps, (s + 1) * steps)
+        frames[rows], joints[rows], commands[rows] = ep.images, ep.joints, ep.commands
+        metas.append(ep.meta)
+        del ep
+    return SourceSet(files, frames, joints, commands, [steps] * len(files), metas)
+
+
+def _check_fps(sources: SourceSet, fps: float) -> None:
+    for path, meta in zip(sources.files, sources.metas):
+        got = meta.get("fps")
+        if got is not None and (isinstance(got, bool) or not isinstance(got, (int, float)) or abs(got - fps) > 1e-9):
+            raise DataFormatError(
+                f"{path}: meta.fps is {got!r} but augment.fps is {fps:g}; sources must share the control rate"
+            )
+
+
+def build_dataset(
+    name: str,
+    spec: DatasetSpec,
+    sources: SourceSet,
+    length: int | None = 140,
+    crop_delayed_tail: bool = True,
+    fps: float = 10.0,
+) -> SequenceDataset:
+    """Augment ``sources`` over ``spec``'s grid (paper III-A) into a :class:`SequenceDataset`.
+
+    Sequences are ordered source-major, then speed ratio, then delay, as listed in
+    ``spec``. The dataset's ``frames`` is ``sources.frames`` itself (not a copy): datasets
+    built from one source set share it. Config errors name ``augment.<name>.<field>``.
+    """
+    key = f"augment.{name}"
+    if not sources.lengths:
+        raise DataFormatError(f"{key}: the source set '{spec.source}' is empty")
+    for path, n in zip(sources.files, sources.lengths):
+        _check_same(path, n, (), sources.files[0], sources.lengths[0], (), key)
+    _check_fps(sources, fps)
+    grid = augmentation_grid(
+        sources.lengths, spec.speed_ratios, spec.delay_steps, length, crop_delayed_tail,
+        key=key, length_key="augment.length",
+    )
+    offsets = sources.offsets
+    source = np.array([e.source for e in grid], dtype=np.int32)
+    frame_index = (offsets[source][:, None] + np.stack([e.steps for e in grid])).astype(np.int32)
+    meta = {
+        "format": FORMAT_VERSION,
+        "name": name,
+        "fps": float(fps),
+        "length": int(frame_index.shape[1]),
+        "sources": [
+            {"file": f"{spec.source}/{Path(p).name}", "steps": int(n), "frame_offset": int(o), "meta": m}
+            for p, n, o, m in zip(sources.files, sources.lengths, offsets, sources.metas)
+        ],
+        "config": {
+            "source": spec.source,
+            "speed_ratios": [float(r) for r in spec.speed_ratios],
+            "delay_steps": [int(d) for d in spec.delay_steps],
+            "length": length,
+            "crop_delayed_tail": bool(crop_delayed_tail),
+        },
+        "cropped_steps": [int(e.cropped_steps) for e in grid],
+    }
+    return SequenceDataset(
+        frames=sources.frames,
+        frame_index=frame_index,
+        joints=sources.joints[frame_index],
+        commands=sources.commands[frame_index],
+        mask=np.stack([e.mask for e in grid]),
+        source=source,
+        speed_ratio=np.array([e.speed_ratio for e in grid], dtype=np.float32),
+        delay_steps=np.array([e.delay_steps for e in grid], dtype=np.int32),
+        meta=meta,
+    )
+
+
+def check_config(config: AugmentConfig) -> None:
+    """Reject a bad ``augment`` config before any file is read (errors name the key)."""
+    if isinstance(config.fps, bool) or not isinstance(config.fps, (int, float)) or not config.fps > 0:
+        raise ConfigError(f"augment.fps: must be a positive number [Hz], got {config.fps!r}")
+    if config.length is not None and (not _is_int(config.length) or config.length < MIN_STEPS):
+        raise ConfigError(f"augment.length: must be an integer >= {MIN_STEPS} or null, got {config.length!r}")
+    if not _is_int(config.figure_joint) or not 0 <= config.figure_joint < JOINT_DIM:
+        raise ConfigError(
+            f"augment.figure_joint: must be a joint number in [0, {JOINT_DIM}), got {config.figure_joint!r}"
+        )
+    for name, spec in config.datasets().items():
+        if not isinstance(spec.source, str) or not spec.source or "/" in spec.source or spec.source.startswith("."):
+            raise ConfigError(f"augment.{name}.source: must name a folder of {config.input_dir}, got {spec.source!r}")
+        check_spec(spec.speed_ratios, spec.delay_steps, key=f"augment.{name}")
+
+
+def build_datasets(config: AugmentConfig) -> dict[str, SequenceDataset]:
+    """Build every dataset of ``config`` in memory (nothing is written; any error stops all)."""
+    check_config(config)
+    cache: dict[str, SourceSet] = {}
+    out = {}
+    for name, spec in config.datasets().items():
+        if spec.source not in cache:
+            cache[spec.source] = load_sources(Path(config.input_dir) / spec.source, key=f"augment.{name}")
+        out[name] = build_dataset(name, spec, cache[spec.source], config.length, config.crop_delayed_tail, config.fps)
+    return out
+
+
+def summarize(datasets: dict[str, SequenceDataset]) -> dict[str, Any]:
+    """Counts and lengths per dataset (``summary.json``)."""
+    summary = {}
+    for name, ds in datasets.items():
+        real = ds.mask.sum(axis=1)
+        summary[name] = {
+            "file": f"{name}.npz",
+            "source": ds.meta["config"]["source"],
+            "sources": len(ds.meta["sources"]),
+            "speed_ratios": ds.meta["config"]["speed_ratios"],
+            "delay_steps": ds.meta["config"]["delay_steps"],
+            "sequences": len(ds),
+            "length": ds.length,
+            "frames": int(ds.frames.shape[0]),
+            "real_steps": {"min": int(real.min()), "max": int(real.max())},
+            "cropped_sequences": int(sum(1 for c in ds.meta["cropped_steps"] if c > 0)),
+        }
+    return {"datasets": summary}
+
+
+def write_datasets(datasets: dict[str, SequenceDataset], output_dir: str | Path) -> dict[str, Any]:
+    """Write ``<name>.npz`` for each dataset and ``summary.json``; return the summary."""
+    output_dir = Path(output_dir)
+    for ds in datasets.values():
+        ds.validate(f"dataset {ds.name}")
+    for name, ds in datasets.items():
+        save_dataset(output_dir / f"{name}.npz", ds)
+    summary = summarize(datasets)
+    write_json(output_dir / "summary.json", summary)
+    return summary

@@ -1,0 +1,252 @@
+"""The speed/phase index rules of paper III-A: hand-worked cases, properties, golden grid, bad input.
+
+The golden file ``tests/data/golden/augmentation_grid.json`` holds the source steps and
+masks of the paper's grid (one 140-step source × ratios 1, 1.5, 2 × delays 0, +10, +20,
+and the test grid 1.25, 1.75 × +5, +15). Regenerate it after a deliberate change of the
+rules with::
+
+    MOVGRASP_REGENERATE_GOLDEN=1 .venv/bin/python -m pytest tests/data/test_augmentation.py -k golden
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from movgrasp.data.augmentation import (
+    AugmentConfig,
+    DatasetSpec,
+    augment_config_from_dict,
+    augment_indices,
+    augmentation_grid,
+    exact_ratio,
+    pad_to_length,
+    phase_indices,
+    speed_indices,
+)
+from movgrasp.errors import ConfigError
+
+GOLDEN = Path(__file__).parent / "golden" / "augmentation_grid.json"
+
+
+# --- speed: hand-worked cases -----------------------------------------------------------
+
+
+def test_ratio_one_keeps_every_step():
+    np.testing.assert_array_equal(speed_indices(140, 1.0), np.arange(140))
+
+
+def test_ratio_three_halves_keeps_two_of_three():
+    assert speed_indices(12, 1.5).tolist() == [0, 1, 3, 4, 6, 7, 9, 10]
+    assert speed_indices(140, 1.5)[:8].tolist() == [0, 1, 3, 4, 6, 7, 9, 10]
+    assert len(speed_indices(140, 1.5)) == 94  # ceil(140 / 1.5)
+
+
+def test_ratio_two_keeps_one_of_two():
+    assert speed_indices(9, 2.0).tolist() == [0, 2, 4, 6, 8]
+    assert len(speed_indices(140, 2.0)) == 70
+
+
+def test_ratio_five_quarters_keeps_four_of_five():
+    assert speed_indices(12, 1.25).tolist() == [0, 1, 2, 3, 5, 6, 7, 8, 10, 11]
+    assert len(speed_indices(140, 1.25)) == 112
+
+
+def test_ratio_seven_quarters():
+    assert speed_indices(15, 1.75).tolist() == [0, 1, 3, 5, 7, 8, 10, 12, 14]
+    assert len(speed_indices(140, 1.75)) == 80
+
+
+def test_decimal_ratio_is_exact_not_the_float_below_it():
+    # 1.15 as a binary float is 1.1499999999999999; floor(20 * that) would be 22.
+    assert exact_ratio(1.15) == Fraction(23, 20)
+    assert speed_indices(30, 1.15)[20] == 23
+    assert speed_indices(30, 1.1)[10] == 11
+
+
+# --- speed and phase: properties --------------------------------------------------------
+
+ratios = st.one_of(
+    st.fractions(min_value=1, max_value=20, max_denominator=50).map(lambda f: float(f)),
+    st.floats(min_value=1.0, max_value=20.0, allow_nan=False, allow_infinity=False),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(n=st.integers(2, 400), r=ratios)
+def test_speed_index_rule(n, r):
+    exact = Fraction(repr(r))
+    count = math.ceil(n / exact)
+    if count < 2:
+        with pytest.raises(ConfigError, match="speed_ratio"):
+            speed_indices(n, r)
+        return
+    idx = speed_indices(n, r)
+    assert idx.dtype == np.int64
+    assert len(idx) == count
+    assert idx.tolist() == [math.floor(k * exact) for k in range(count)]
+    assert idx[0] == 0 and idx[-1] < n and math.floor(count * exact) >= n
+    steps = np.diff(idx)
+    assert set(steps.tolist()) <= {math.floor(exact), math.ceil(exact)}
+    if exact.denominator == 1:
+        assert set(steps.tolist()) == {int(exact)}
+
+
+@settings(max_examples=200, deadline=None)
+@given(n=st.integers(2, 300), r=st.sampled_from([1.0, 1.25, 1.5, 1.75, 2.0, 3.0]), d=st.integers(-300, 300))
+def test_phase_shift_lengths_and_content(n, r, d):
+    fast = speed_indices(n, r) if math.ceil(n / r) >= 2 else None
+    if fast is None:
+        return
+    if d < 0 and len(fast) + d < 2:
+        with pytest.raises(ConfigError, match="delay_steps"):
+            phase_indices(fast, d)
+        return
+    out = augment_indices(n, r, d)
+    assert len(out) == len(fast) + d
+    if d >= 0:
+        assert (out[:d] == fast[0]).all()
+        np.testing.assert_array_equal(out[d:], fast)
+    else:
+        np.testing.assert_array_equal(out, fast[-d:])
+
+
+@settings(max_examples=200, deadline=None)
+@given(n=st.integers(2, 200), extra=st.integers(0, 100))
+def test_pad_repeats_the_last_step_and_masks_it(n, extra):
+    seq = np.arange(n) * 3
+    out, mask, cropped = pad_to_length(seq, n + extra)
+    assert cropped == 0 and len(out) == n + extra
+    assert mask.tolist() == [True] * n + [False] * extra
+    np.testing.assert_array_equal(out[:n], seq)
+    assert (out[n:] == seq[-1]).all()
+
+
+def test_pad_crops_at_most_max_crop():
+    out, mask, cropped = pad_to_length(np.arange(160), 140, max_crop=20)
+    assert cropped == 20 and mask.all()
+    np.testing.assert_array_equal(out, np.arange(140))
+    with pytest.raises(ConfigError, match="augment.length: target length 140 is shorter than a sequence of 161"):
+        pad_to_length(np.arange(161), 140, max_crop=20, key="augment.length")
+
+
+# --- the grid ---------------------------------------------------------------------------
+
+
+def test_grid_is_the_cartesian_product_in_order():
+    grid = augmentation_grid([140, 140, 140], (1.0, 1.5, 2.0), (0, 10, 20), 140)
+    assert len(grid) == 27
+    assert [(e.source, e.speed_ratio, e.delay_steps) for e in grid] == [
+        (s, r, d) for s in range(3) for r in (1.0, 1.5, 2.0) for d in (0, 10, 20)
+    ]
+    for e in grid:
+        assert e.steps.shape == (140,) and e.mask.shape == (140,)
+    original = grid[0]
+    np.testing.assert_array_equal(original.steps, np.arange(140))
+    assert original.mask.all() and original.cropped_steps == 0
+    # ratio 1 delayed by 20: the window holds 20 copies of step 0, then steps 0..119
+    late = grid[2]
+    assert late.cropped_steps == 20 and late.mask.all()
+    np.testing.assert_array_equal(late.steps, np.r_[np.zeros(20, int), np.arange(120)])
+    # ratio 2 delayed by 10: 10 + 70 real steps, then 60 repeats of step 138
+    e = grid[7]
+    assert (e.speed_ratio, e.delay_steps) == (2.0, 10)
+    assert e.mask.sum() == 80 and (e.steps[80:] == 138).all()
+
+
+def test_grid_without_crop_rejects_a_delay_past_the_length():
+    with pytest.raises(ConfigError, match=r"augment.length: .*shorter than a sequence of 150.*speed ratio 1.0, delay 10"):
+        augmentation_grid([140], (1.0,), (10,), 140, crop_delayed_tail=False)
+    grid = augmentation_grid([140], (1.0,), (10,), None)  # null length = the source length; crop on
+    assert len(grid[0].steps) == 140 and grid[0].cropped_steps == 10
+
+
+def _golden_payload():
+    out = {}
+    for name, ratios, delays in (("proposed", (1.0, 1.5, 2.0), (0, 10, 20)), ("test", (1.25, 1.75), (5, 15))):
+        out[name] = [
+            {
+                "speed_ratio": e.speed_ratio,
+                "delay_steps": e.delay_steps,
+                "steps": e.steps.tolist(),
+                "real_steps": int(e.mask.sum()),
+                "cropped_steps": e.cropped_steps,
+            }
+            for e in augmentation_grid([140], ratios, delays, 140)
+        ]
+    return out
+
+
+def test_golden_grid():
+    payload = _golden_payload()
+    if os.environ.get("MOVGRASP_REGENERATE_GOLDEN"):
+        GOLDEN.parent.mkdir(parents=True, exist_ok=True)
+        blocks = [
+            f'  "{name}": [\n' + ",\n".join("    " + json.dumps(entry) for entry in entries) + "\n  ]"
+            for name, entries in payload.items()
+        ]
+        GOLDEN.write_text("{\n" + ",\n".join(blocks) + "\n}\n")  # one line per sequence: reviewable diffs
+    assert payload == json.loads(GOLDEN.read_text())
+
+
+# --- bad input --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("ratios", "delays", "length", "match"),
+    [
+        ((0.5,), (0,), 140, r"augment.proposed.speed_ratios: speed ratio 0.5 < 1 is not allowed"),
+        ((200.0,), (0,), 140, r"augment.proposed.speed_ratios: speed ratio 200 leaves 1 of 140 steps"),
+        ((1.0,), (-140,), 140, r"augment.proposed.delay_steps: delay -140 trims 140 steps"),
+        ((1.0, 1.0), (0,), 140, r"augment.proposed.speed_ratios: duplicate entry 1.0"),
+        ((1.5, 1.50), (0,), 140, r"augment.proposed.speed_ratios: duplicate entry"),
+        ((1.0,), (0, 5, 0), 140, r"augment.proposed.delay_steps: duplicate entry 0"),
+        ((1.0,), (2.5,), 140, r"augment.proposed.delay_steps: delays must be integers"),
+        ((), (0,), 140, r"augment.proposed.speed_ratios: must list at least one"),
+        ((1.0,), (0,), 100, r"augment.length: target length 100 is shorter than a sequence of 140"),
+        ((float("nan"),), (0,), 140, r"augment.proposed.speed_ratios: speed ratio must be a finite number"),
+        (("fast",), (0,), 140, r"augment.proposed.speed_ratios: speed ratio must be a number"),
+    ],
+)
+def test_bad_grids_name_the_config_key(ratios, delays, length, match):
+    with pytest.raises(ConfigError, match=match):
+        augmentation_grid([140], ratios, delays, length, key="augment.proposed")
+
+
+def test_empty_source_set():
+    with pytest.raises(ConfigError, match="augment.test: the source set is empty"):
+        augmentation_grid([], (1.0,), (0,), 140, key="augment.test")
+
+
+def test_config_from_dict_defaults_match_the_paper_and_the_yaml():
+    import yaml
+    from omegaconf import OmegaConf
+
+    conf = Path(__file__).parents[2] / "conf"
+    paths = yaml.safe_load((conf / "config.yaml").read_text())["paths"]
+    node = OmegaConf.create({"paths": paths, "augment": yaml.safe_load((conf / "augment" / "default.yaml").read_text())})
+    config = augment_config_from_dict(OmegaConf.to_container(node.augment, resolve=True))
+    assert (config.input_dir, config.output_dir) == ("data/raw", "data/datasets")
+    assert config.figure == "reports/figures/augmentation.png"
+    assert config == AugmentConfig()
+    assert config.proposed == DatasetSpec("slow", (1.0, 1.5, 2.0), (0, 10, 20))
+    assert config.conventional == DatasetSpec("manual", (1.0,), (0,))
+    assert config.test == DatasetSpec("slow", (1.25, 1.75), (5, 15))
+    assert config.length == 140
+
+
+def test_config_from_dict_rejects_unknown_keys():
+    with pytest.raises(ConfigError, match=r"augment: unknown keys \['lenght'\]"):
+        augment_config_from_dict({"lenght": 140})
+    with pytest.raises(ConfigError, match=r"augment.proposed: unknown keys \['ratios'\]"):
+        augment_config_from_dict({"proposed": {"source": "slow", "ratios": [1.0]}})
+    with pytest.raises(ConfigError, match=r"augment.test.speed_ratios: must be a list"):
+        augment_config_from_dict({"test": {"source": "slow", "speed_ratios": 1.5}})
