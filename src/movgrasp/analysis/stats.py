@@ -17,7 +17,7 @@ from movgrasp.errors import ConfigError
 def z_value(confidence: float) -> float:
     """Two-sided standard-normal quantile for ``confidence`` (0.95 -> 1.959964)."""
     if not 0.0 < confidence < 1.0:
-        raise ConfigError(f"report.confidence must lie strictly between 0 and 1, got {confidence}")
+        raise ConfigError(f"report.tables.confidence must lie strictly between 0 and 1, got {confidence}")
     return NormalDist().inv_cdf(0.5 + confidence / 2.0)
 
 

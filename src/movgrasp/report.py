@@ -1,0 +1,39 @@
+"""The ``report`` stage: Table I, robustness tables, internal-state analysis, figures, report.md.
+
+    python -m movgrasp.report                               # reports/ from results/ and models/
+    python -m movgrasp.report report.sweep_dir=sweeps/x     # summarise a Hydra multirun folder
+
+The library is :mod:`movgrasp.analysis.report`; this module only parses config.
+"""
+
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from movgrasp.stage import output_root, run_stage
+
+
+def report_from_config(cfg: DictConfig) -> dict:
+    from movgrasp.analysis.report import build_report, report_config_from_dict
+
+    report = OmegaConf.to_container(cfg.report, resolve=True)
+    paths = OmegaConf.to_container(cfg.paths, resolve=True) if "paths" in cfg else {}
+    if "reports" in paths:
+        paths["reports"] = output_root(paths["reports"])
+    runs = list(OmegaConf.to_container(cfg.runs, resolve=True)) if cfg.get("runs") else []
+    config = report_config_from_dict(report, paths, runs)
+    summary = build_report(config)
+    print(f"movgrasp report: wrote {len(summary['files'])} files to {config.out_dir}")
+    for note in summary["notes"]:
+        print(f"movgrasp report: note: {note}")
+    return summary
+
+
+@hydra.main(version_base="1.3", config_path="../../conf", config_name="config")
+def main(cfg: DictConfig) -> None:
+    run_stage("report", lambda: report_from_config(cfg))
+
+
+if __name__ == "__main__":
+    main()
