@@ -1,0 +1,50 @@
+"""Stage ``teach``: raw teaching logs from the scripted operator in the twin (paper Sec. IV-B).
+
+Writes ``<paths.raw>/slow/*.npz`` (3 careful demonstrations at 50 rpm, lanes A, C, E) and
+``<paths.raw>/manual/*.npz`` (27 demonstrations taught at 50/75/100 rpm x release delays
+0/+10/+20 steps). Run by DVC as ``python -m movgrasp.teach --config-dir . --config-name params``.
+"""
+
+from __future__ import annotations
+
+import os
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from movgrasp.stage import output_root, run_stage
+
+
+def teach_from_config(cfg: DictConfig) -> dict:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from tqdm import tqdm
+
+    from movgrasp.teleop.operator import OperatorConfig
+    from movgrasp.teleop.record import TeachConfig, teach
+    from movgrasp.world.config import WorldConfig
+
+    world = WorldConfig.from_dict(OmegaConf.to_container(cfg.world, resolve=True))
+    operators = {
+        name: OperatorConfig.from_dict(values, f"operator.{name}")
+        for name, values in OmegaConf.to_container(cfg.operator, resolve=True).items()
+    }
+    teach_cfg = TeachConfig.from_dict(OmegaConf.to_container(cfg.teach, resolve=True))
+    written = teach(
+        teach_cfg,
+        world,
+        operators,
+        progress=lambda specs: tqdm(specs, desc="teach", unit="demo", leave=False),
+        root=output_root("."),
+    )
+    for set_name, paths in written.items():
+        print(f"teach: wrote {len(paths)} {set_name} demonstrations")
+    return written
+
+
+@hydra.main(version_base="1.3", config_path="../../conf", config_name="config")
+def main(cfg: DictConfig) -> None:
+    run_stage("teach", lambda: teach_from_config(cfg))
+
+
+if __name__ == "__main__":
+    main()

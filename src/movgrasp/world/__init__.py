@@ -1,0 +1,34 @@
+"""MuJoCo twin of the paper's conveyor-grasp setup (scene, belt profiles, objects, env).
+
+Importing this package registers ``movgrasp/ConveyorGrasp-v0`` with Gymnasium.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium as _gym  # noqa: E402
+
+from movgrasp.world.config import LANE_NAMES, TAUGHT_LANES, UNTAUGHT_LANES, WorldConfig  # noqa: E402
+from movgrasp.world.env import ConveyorGraspEnv  # noqa: E402
+from movgrasp.world.objects import OBJECTS, ObjectSpec  # noqa: E402
+from movgrasp.world.profiles import CONDITIONS, BeltProfile  # noqa: E402
+
+ENV_ID = "movgrasp/ConveyorGrasp-v0"
+if ENV_ID not in _gym.registry:
+    _gym.register(id=ENV_ID, entry_point="movgrasp.world.env:ConveyorGraspEnv")
+
+__all__ = [
+    "BeltProfile",
+    "CONDITIONS",
+    "ConveyorGraspEnv",
+    "ENV_ID",
+    "LANE_NAMES",
+    "OBJECTS",
+    "ObjectSpec",
+    "TAUGHT_LANES",
+    "UNTAUGHT_LANES",
+    "WorldConfig",
+]
