@@ -38,7 +38,21 @@ def teach_from_config(cfg: DictConfig) -> dict:
     )
     for set_name, paths in written.items():
         print(f"teach: wrote {len(paths)} {set_name} demonstrations")
+    _contact_sheet(written["slow"], os.path.join(output_root(cfg.paths.reports), "figures", "teach_demo.png"))
     return written
+
+
+def _contact_sheet(slow: list, path: str) -> None:
+    """``teach_demo.png``: frames of the middle slow demonstration (the reach, grasp and return)."""
+    from pathlib import Path
+
+    from movgrasp.data.episode import read_episode
+    from movgrasp.world.figures import contact_sheet
+
+    source = Path(sorted(slow)[len(slow) // 2])
+    episode = read_episode(source)
+    title = f"{source.name}: lane {episode.meta['lane']}, {episode.meta['belt_rpm']:g} rpm, operator {episode.meta['operator']['name']}"
+    contact_sheet(episode.images[:90], path, every=5, title=title)
 
 
 @hydra.main(version_base="1.3", config_path="../../conf", config_name="config")

@@ -1,0 +1,32 @@
+# @package _global_
+# The small config: every stage shrunk so the whole chain runs in a few minutes
+# (`make smoke`, and the pipeline tests in `make test`). Only overrides of the paper config.
+runs:
+  proposed-lstm-s0: {method: proposed, model: lstm, seed: 0}
+  conventional-lstm-s0: {method: conventional, model: lstm, seed: 0}
+  proposed-ffn-s0: {method: proposed, model: ffn, seed: 0}
+teach:
+  manual_limit: 3          # 3 of the 27 manual demonstrations
+train:
+  max_epochs: 8
+eval:
+  workers: 0               # one process: the test machine runs other jobs beside it
+  batch_size: 4
+  record_images: true
+  run_tasks: [table1, disturbance, untaught-objects]
+  tasks:
+    table1:
+      conditions: [fixed-50, fixed-100, step-50-100]
+      lanes: [A, B]
+      trials: 1
+    disturbance:
+      lanes: [C]
+      trials: 2
+      episode_steps: 160
+    untaught-objects:
+      lanes: [C]
+      objects: [red_ball, silver_can]
+      trials: 1
+report:
+  probe:
+    folds: 2

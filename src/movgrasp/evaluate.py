@@ -1,0 +1,97 @@
+"""Stage ``evaluate``: closed-loop evaluation of one trained run in the twin (paper section V).
+
+Reads the checkpoint the ``train`` stage wrote for (method, model, seed),
+``<paths.models>/<method>-<model>-s<seed>/<eval.checkpoint>.ckpt``, runs the configured
+tasks (``conf/eval/default.yaml``) and writes ``<paths.results>/<method>-<model>-s<seed>/``
+with ``trials.csv``, ``metrics.json``, ``videos/`` and ``rollouts/``::
+
+    python -m movgrasp.evaluate --config-dir . --config-name params hydra.run.dir=. \\
+        hydra.output_subdir=null hydra/job_logging=disabled hydra/hydra_logging=disabled \\
+        method=proposed model=lstm seed=0
+
+An interrupted run continues where it stopped when started again (same config).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from movgrasp.stage import output_root, run_stage
+
+CHECKPOINTS = ("best", "last")
+
+
+def _name(value: Any, key: str) -> str:
+    from movgrasp.errors import ConfigError
+
+    if not isinstance(value, str) or not value or "/" in value or value.startswith("."):
+        raise ConfigError(f"{key}: {value!r} must be a plain name (a file stem)")
+    return value
+
+
+def evaluate_from_config(cfg: DictConfig) -> dict[str, Any]:
+    """Parse the composed config into dataclasses and call :func:`evaluate_policy`."""
+    from tqdm import tqdm
+
+    from movgrasp.errors import ConfigError
+    from movgrasp.rollout.evaluate import RunInfo, eval_config_from_mapping, evaluate_policy
+    from movgrasp.rollout.grid import build_trials
+    from movgrasp.world import WorldConfig
+
+    c = OmegaConf.to_container(cfg, resolve=True)
+    method = _name(c.get("method"), "method")
+    model = _name(c.get("model"), "model")
+    seed = c.get("seed")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"seed: {seed!r} must be a non-negative integer")
+    raw_eval = dict(c.get("eval") or {})
+    which = raw_eval.pop("checkpoint", "best")
+    if which not in CHECKPOINTS:
+        raise ConfigError(f"eval.checkpoint: {which!r} (allowed: {', '.join(CHECKPOINTS)})")
+    eval_cfg = eval_config_from_mapping(raw_eval)
+    world = WorldConfig.from_dict(c.get("world") or {})
+    paths = c.get("paths") or {}
+    for key in ("models", "results"):
+        if not isinstance(paths.get(key), str):
+            raise ConfigError(f"paths.{key}: missing (a folder path)")
+    run = RunInfo(method=method, model=model, seed=seed)
+    checkpoint = Path(paths["models"]) / run.name / f"{which}.ckpt"
+    out_dir = Path(output_root(paths["results"])) / run.name
+    total = len(build_trials(eval_cfg.grid))
+    start = time.perf_counter()
+    bars: list[Any] = []
+
+    def progress(n: int) -> None:
+        # The bar appears once the inputs are checked, so a bad input prints one line only.
+        if not bars:
+            bars.append(tqdm(total=total, desc=f"evaluate {run.name}", unit="trial", file=sys.stderr, dynamic_ncols=True))
+        bars[0].update(n)
+
+    try:
+        result = evaluate_policy(checkpoint, out_dir, eval_cfg, world, run, progress=progress)
+    finally:
+        for bar in bars:
+            bar.close()
+    overall = result.metrics["overall"]
+    print(
+        f"movgrasp evaluate: {out_dir}: {overall['successes']}/{overall['trials']} trials succeeded "
+        f"in {time.perf_counter() - start:.0f} s ({result.batches_resumed} of "
+        f"{result.batches_run + result.batches_resumed} batches resumed)",
+        file=sys.stderr,
+    )
+    return result.metrics
+
+
+@hydra.main(version_base="1.3", config_path="../../conf", config_name="config")
+def main(cfg: DictConfig) -> None:
+    run_stage("evaluate", lambda: evaluate_from_config(cfg))
+
+
+if __name__ == "__main__":
+    main()

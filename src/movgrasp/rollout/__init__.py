@@ -1,0 +1,20 @@
+"""Closed-loop evaluation in the twin (paper section V): grid, control loop, lock-step
+batching, failure labels and the ``evaluate`` stage's library entry.
+
+``grid``      tasks, belt conditions, lanes, objects and seeded trials
+``loop``      the backend-independent 10 Hz control loop with command clipping
+``vector``    many trials in lock-step (one batched policy call per step), in workers
+``labels``    failure labels (early, late, no_reach, dropped, knocked) from the recorded state
+``evaluate``  one policy over the configured tasks -> trials.csv, metrics.json, videos
+"""
+
+from movgrasp.rollout.grid import CONDITIONS, LANES, TASKS, TAUGHT_LANES, TrialSpec, build_trials, parse_grid
+from movgrasp.rollout.labels import FAILURE_LABELS, LabelConfig, label_trial
+from movgrasp.rollout.loop import LoopConfig, PolicyLike, TrialLog, clip_command, run_trial
+from movgrasp.rollout.vector import TrialJob, VectorConfig, run_lockstep
+
+__all__ = [
+    "CONDITIONS", "FAILURE_LABELS", "LANES", "TASKS", "TAUGHT_LANES", "LabelConfig", "LoopConfig", "PolicyLike",
+    "TrialJob", "TrialLog", "TrialSpec", "VectorConfig", "build_trials", "clip_command", "label_trial",
+    "parse_grid", "run_lockstep", "run_trial",
+]

@@ -1,0 +1,243 @@
+"""The evaluation grid: tasks, belt conditions, lanes, objects and seeded trials.
+
+Implements the protocol of paper section V:
+
+* ``table1`` (V-A, Table I): the belt conditions ``fixed-50``, ``fixed-68``, ``fixed-75``,
+  ``fixed-88``, ``fixed-100`` (68 and 88 rpm untaught), ``step-50-100``, ``step-100-50``
+  and ``random`` at lanes A-E (taught A, C, E; untaught B, D). The paper ran 10 trials per
+  cell; the default here is 20.
+* ``disturbance`` (V-C): the object is pushed to another lane just before it reaches the
+  robot, or taken off the belt and put back upstream; the episode is longer, success is a
+  grasp before it ends.
+* ``untaught-objects`` (V-D): other objects at the untaught 88 rpm.
+* ``rolling-ball`` (V-E): a ball rolled across the belt that bounces off the wall.
+* ``irregular`` (V-F, first limitation): the apple's wobbling path.
+
+Every trial gets a seed from a stable integer scheme (:func:`trial_seed`) in the
+evaluation range (``seed_base`` = 100000 by default), apart from the teaching seeds
+(0 upward), so no trial repeats a demonstration. Seeds never come from Python's
+``hash()``, which changes from process to process.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping, Sequence
+
+from movgrasp.errors import ConfigError
+
+#: Task names, in report order; their index is part of the trial seed (never reorder).
+TASKS: tuple[str, ...] = ("table1", "disturbance", "untaught-objects", "rolling-ball", "irregular")
+#: Belt conditions of Table I, in the paper's column order; index is part of the seed.
+CONDITIONS: tuple[str, ...] = (
+    "fixed-50", "fixed-68", "fixed-75", "fixed-88", "fixed-100", "step-50-100", "step-100-50", "random",
+)
+#: Lanes across the belt (Fig. 3(b)); index is part of the seed.
+LANES: tuple[str, ...] = ("A", "B", "C", "D", "E")
+#: Lanes taught by demonstration (paper section IV-B); the others are untaught.
+TAUGHT_LANES: tuple[str, ...] = ("A", "C", "E")
+#: Disturbance and motion events a trial can carry ("none": the object just rides the belt).
+EVENTS: tuple[str, ...] = ("none", "lane_push", "take_off_put_back", "roll")
+
+#: Radices of the seed scheme (see :func:`trial_seed`).
+MAX_TRIALS_PER_CELL = 1000
+MAX_OBJECTS = 20
+
+
+def condition_group(condition: str) -> str:
+    """``fixed``, ``step`` or ``random``: the column groups of Table I."""
+    return condition.split("-", 1)[0]
+
+
+def positions_of(lane: str, taught_lanes: Sequence[str] = TAUGHT_LANES) -> str:
+    """``taught`` or ``untaught`` for ``lane`` (paper: taught A, C, E)."""
+    return "taught" if lane in taught_lanes else "untaught"
+
+
+def trial_seed(seed_base: int, task: str, condition: str, lane: str, object_index: int, trial: int) -> int:
+    """The seed of one trial: a mixed-radix integer, the same in every process and run.
+
+    ``seed_base + trial + 1000 * (object + 20 * (lane + 10 * (condition + 10 * task)))``
+    with each name's index in :data:`TASKS`, :data:`CONDITIONS`, :data:`LANES` and the
+    object's index in the configured object catalogue. Selecting a subset of the grid
+    therefore never changes the seed of a trial that stays in it.
+    """
+    if not 0 <= trial < MAX_TRIALS_PER_CELL:
+        raise ConfigError(f"eval: trial index {trial} out of range (at most {MAX_TRIALS_PER_CELL} trials per cell)")
+    if not 0 <= object_index < MAX_OBJECTS:
+        raise ConfigError(f"eval.objects: at most {MAX_OBJECTS} objects are supported, got index {object_index}")
+    index = TASKS.index(task) * 10 + CONDITIONS.index(condition)
+    index = index * 10 + LANES.index(lane)
+    index = index * MAX_OBJECTS + object_index
+    return int(seed_base) + trial + MAX_TRIALS_PER_CELL * index
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One evaluation task: the product of its conditions, lanes and objects, ``trials`` each.
+
+    ``events`` are cycled over the trials of a cell (trial ``i`` carries
+    ``events[i % len(events)]``), so trial numbers stay unique within a cell.
+    """
+
+    name: str
+    conditions: tuple[str, ...]
+    lanes: tuple[str, ...]
+    objects: tuple[str, ...]
+    events: tuple[str, ...] = ("none",)
+    trials: int = 20
+    episode_steps: int = 140
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """One closed-loop trial: everything the world needs to reset, plus its identity."""
+
+    task: str
+    condition: str
+    lane: str
+    object: str
+    trial: int
+    trial_seed: int
+    event: str
+    episode_steps: int
+    positions: str
+
+    @property
+    def key(self) -> tuple[str, str, str, str, int]:
+        return (self.task, self.condition, self.lane, self.object, self.trial)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "task": self.task, "condition": self.condition, "lane": self.lane, "object": self.object,
+            "trial": self.trial, "trial_seed": self.trial_seed, "event": self.event,
+            "episode_steps": self.episode_steps, "positions": self.positions,
+        }
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """Which tasks to run and how each is built (``conf/eval/default.yaml``: ``run_tasks``, ``tasks``)."""
+
+    tasks: Mapping[str, TaskSpec]
+    run_tasks: tuple[str, ...] = ("table1",)
+    seed_base: int = 100000
+    #: The object catalogue whose order fixes the seed scheme's object index.
+    objects: tuple[str, ...] = ("red_cylinder",)
+    taught_lanes: tuple[str, ...] = TAUGHT_LANES
+
+
+def _names(value: Any, key: str) -> tuple[str, ...]:
+    if isinstance(value, str) or not isinstance(value, Iterable):
+        raise ConfigError(f"{key}: expected a list of names, got {value!r}")
+    names = tuple(str(v) for v in value)
+    if not names:
+        raise ConfigError(f"{key}: the list is empty; give at least one name")
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{key}: names listed twice in {list(names)}")
+    return names
+
+
+def _check_allowed(names: Iterable[str], allowed: Sequence[str], key: str) -> None:
+    for name in names:
+        if name not in allowed:
+            raise ConfigError(f"{key}: unknown name {name!r} (allowed: {', '.join(allowed)})")
+
+
+def _positive_int(value: Any, key: str, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"{key}: expected an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def parse_task(name: str, raw: Mapping[str, Any], objects: Sequence[str], prefix: str = "eval.tasks") -> TaskSpec:
+    """Build a :class:`TaskSpec` from its config mapping; every name is checked."""
+    key = f"{prefix}.{name}"
+    if name not in TASKS:
+        raise ConfigError(f"{key}: unknown task {name!r} (allowed: {', '.join(TASKS)})")
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"{key}: expected a mapping, got {raw!r}")
+    allowed_keys = {"conditions", "lanes", "objects", "events", "trials", "episode_steps"}
+    extra = sorted(set(raw) - allowed_keys)
+    if extra:
+        raise ConfigError(f"{key}: unknown key(s) {extra} (allowed: {', '.join(sorted(allowed_keys))})")
+    missing = sorted({"conditions", "lanes", "objects", "trials"} - set(raw))
+    if missing:
+        raise ConfigError(f"{key}: missing key(s) {missing}")
+    conditions = _names(raw["conditions"], f"{key}.conditions")
+    _check_allowed(conditions, CONDITIONS, f"{key}.conditions")
+    lanes = _names(raw["lanes"], f"{key}.lanes")
+    _check_allowed(lanes, LANES, f"{key}.lanes")
+    task_objects = _names(raw["objects"], f"{key}.objects")
+    _check_allowed(task_objects, objects, f"{key}.objects")
+    events = _names(raw.get("events", ["none"]), f"{key}.events")
+    _check_allowed(events, EVENTS, f"{key}.events")
+    trials = _positive_int(raw["trials"], f"{key}.trials")
+    if trials > MAX_TRIALS_PER_CELL:
+        raise ConfigError(f"{key}.trials: at most {MAX_TRIALS_PER_CELL} trials per cell, got {trials}")
+    steps = _positive_int(raw.get("episode_steps", 140), f"{key}.episode_steps", minimum=2)
+    return TaskSpec(name, conditions, lanes, task_objects, events, trials, steps)
+
+
+def parse_grid(
+    tasks: Mapping[str, Mapping[str, Any]],
+    run_tasks: Sequence[str],
+    objects: Sequence[str],
+    seed_base: int = 100000,
+    taught_lanes: Sequence[str] = TAUGHT_LANES,
+) -> GridConfig:
+    """Parse ``eval.tasks`` / ``eval.run_tasks`` / ``eval.objects`` into a :class:`GridConfig`."""
+    catalogue = _names(objects, "eval.objects")
+    if len(catalogue) > MAX_OBJECTS:
+        raise ConfigError(f"eval.objects: at most {MAX_OBJECTS} objects, got {len(catalogue)}")
+    selected = _names(run_tasks, "eval.run_tasks")
+    _check_allowed(selected, TASKS, "eval.run_tasks")
+    if not isinstance(tasks, Mapping):
+        raise ConfigError(f"eval.tasks: expected a mapping of task name -> settings, got {tasks!r}")
+    for name in selected:
+        if name not in tasks:
+            raise ConfigError(f"eval.run_tasks: task {name!r} has no settings under eval.tasks")
+    parsed = {name: parse_task(name, tasks[name], catalogue) for name in tasks}
+    if isinstance(seed_base, bool) or not isinstance(seed_base, int) or seed_base < 100000:
+        raise ConfigError(
+            f"eval.seed_base: expected an integer >= 100000 (evaluation seeds stay apart from teaching seeds), got {seed_base!r}"
+        )
+    taught = _names(taught_lanes, "eval.taught_lanes")
+    _check_allowed(taught, LANES, "eval.taught_lanes")
+    return GridConfig(parsed, selected, int(seed_base), catalogue, taught)
+
+
+def build_trials(grid: GridConfig) -> list[TrialSpec]:
+    """Every trial of the selected tasks, in a fixed order (task, condition, lane, object, trial)."""
+    trials: list[TrialSpec] = []
+    for name in TASKS:
+        if name not in grid.run_tasks:
+            continue
+        spec = grid.tasks[name]
+        for condition in spec.conditions:
+            for lane in spec.lanes:
+                for obj in spec.objects:
+                    object_index = grid.objects.index(obj)
+                    for i in range(spec.trials):
+                        trials.append(
+                            TrialSpec(
+                                task=name,
+                                condition=condition,
+                                lane=lane,
+                                object=obj,
+                                trial=i,
+                                trial_seed=trial_seed(grid.seed_base, name, condition, lane, object_index, i),
+                                event=spec.events[i % len(spec.events)],
+                                episode_steps=spec.episode_steps,
+                                positions=positions_of(lane, grid.taught_lanes),
+                            )
+                        )
+    if not trials:
+        raise ConfigError("eval: the selected tasks hold zero trials")
+    return trials
+
+
+__all__ = [
+    "CONDITIONS", "EVENTS", "LANES", "TASKS", "TAUGHT_LANES", "GridConfig", "TaskSpec", "TrialSpec",
+    "build_trials", "condition_group", "parse_grid", "parse_task", "positions_of", "trial_seed",
+]
