@@ -1,5 +1,5 @@
 # Real OpenManipulator-X (five Dynamixel XM430-W350), a leader arm and a camera over the
-# belt (issue 8). Select with `robot=hardware`; mirrors movgrasp.robot.hardware_env.HardwareConfig.
+# belt. Select with `robot=hardware`; mirrors movgrasp.robot.hardware_env.HardwareConfig.
 backend: hardware       # sim | hardware
 period_s: 0.1           # control period in s (10 Hz, paper); also the servos' profile time
 dry_run: false          # true: read servos and camera, never write to a servo (torque untouched)

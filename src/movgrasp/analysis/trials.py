@@ -84,7 +84,10 @@ def read_trials(path: str | Path, taught_lanes: Sequence[str] = ("A", "C", "E"))
     path = Path(path)
     if not path.is_file():
         raise UpstreamMissingError(str(path), "evaluate")
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise _fail(path, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     if not text.strip():
         raise _fail(path, "file is empty (expected a header and one row per trial)")
     try:

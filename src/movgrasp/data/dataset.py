@@ -37,7 +37,7 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 
 from movgrasp.data.augmentation import MIN_STEPS, AugmentConfig, DatasetSpec, augmentation_grid, check_spec
-from movgrasp.data.episode import JOINT_DIM, Episode, list_episodes, read_episode
+from movgrasp.data.episode import JOINT_DIM, Episode, list_episodes, member_header, read_episode
 from movgrasp.errors import ConfigError, DataFormatError, UpstreamMissingError
 from movgrasp.io import atomic_path, write_json
 
@@ -274,6 +274,12 @@ def load_dataset(path: str | Path) -> SequenceDataset:
     extra = sorted(names - expected)
     if extra:
         raise DataFormatError(f"{where}: unexpected entries {extra} (expected keys: {', '.join(KEYS)})")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            for key in KEYS:  # sizes from the headers: nothing is allocated for a corrupt file
+                member_header(archive, f"{key}.npy", where)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise DataFormatError(f"{where}: not an .npz archive ({exc})") from None
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {key: data[key] for key in KEYS}

@@ -20,6 +20,7 @@ sent. Files never hold pickles: ``np.load(path, allow_pickle=False)`` reads them
 from __future__ import annotations
 
 import json
+import math
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -118,17 +119,40 @@ def write_episode(path: str | Path, episode: Episode) -> Path:
     return path
 
 
-def _member_header(archive: zipfile.ZipFile, name: str, where: str) -> tuple[tuple[int, ...], np.dtype]:
-    """Read an npy member's shape and dtype from its header without loading the data."""
+#: Deflate expands data at most about 1032-fold; a zip member claiming more is corrupt.
+_MAX_DEFLATE_RATIO = 1032
+
+
+def member_header(
+    archive: zipfile.ZipFile, name: str, where: str, max_steps: int | None = None
+) -> tuple[tuple[int, ...], np.dtype]:
+    """Read an npy member's shape and dtype from its header without loading the data.
+
+    Refuses a header that declares more data than the member stores (or than its
+    compressed bytes can expand to), so a corrupt or hostile file is rejected before
+    numpy allocates the array the header describes. ``max_steps`` bounds the first axis.
+    """
     try:
+        info = archive.getinfo(name)
         with archive.open(name) as fh:
             version = np.lib.format.read_magic(fh)
             reader = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
             if version not in reader:
                 raise ValueError(f"unsupported npy version {version}")
             shape, _, dtype = reader[version](fh)
-    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
+            header_bytes = fh.tell()
+    except (KeyError, ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
         raise DataFormatError(f"{where}: key '{name[:-4]}' is unreadable ({exc})") from None
+    if max_steps is not None and len(shape) >= 1 and shape[0] > max_steps:
+        raise DataFormatError(f"{where}: key '{name[:-4]}' has {shape[0]} steps; at most {max_steps} are accepted")
+    declared = math.prod(int(n) for n in shape) * dtype.itemsize
+    stored = info.file_size - header_bytes
+    expandable = info.compress_size if info.compress_type == zipfile.ZIP_STORED else info.compress_size * _MAX_DEFLATE_RATIO
+    if declared > stored or info.file_size > expandable + header_bytes:
+        raise DataFormatError(
+            f"{where}: key '{name[:-4]}' declares {list(shape)} {dtype} ({declared} bytes) but the file "
+            f"holds {max(min(stored, expandable), 0)} bytes of it (truncated or corrupt); refused before loading"
+        )
     return shape, dtype
 
 
@@ -148,7 +172,7 @@ def read_episode(path: str | Path, image_shape: tuple[int, int, int] = IMAGE_SHA
             if f"{key}.npy" not in names:
                 raise DataFormatError(f"{where}: missing key '{key}' (expected keys: {', '.join(_KEYS)})")
         for key in _KEYS:
-            shape, dtype = _member_header(archive, f"{key}.npy", where)
+            shape, dtype = member_header(archive, f"{key}.npy", where, max_steps=None if key == "meta" else MAX_STEPS)
             if dtype.hasobject:
                 raise DataFormatError(f"{where}: key '{key}' holds Python objects (pickle); refused")
             if key != "meta" and len(shape) >= 1 and shape[0] > MAX_STEPS:

@@ -2,7 +2,7 @@
 
 ``HardwareGraspEnv`` has the same ``reset``/``step`` signatures, observation dict and
 action as :class:`movgrasp.world.ConveyorGraspEnv`, so the closed-loop evaluator runs
-on it unchanged (issue 8, "Hardware evaluation"); it runs in real time at 10 Hz.
+on it unchanged; it runs in real time at 10 Hz.
 
 =========  ===============================  ============================================
 space      shape / dtype                    meaning

@@ -556,6 +556,12 @@ def evaluate_policy(
             )
         if int(policy.joint_dim) != joint_dim:
             raise CheckpointError(f"{checkpoint}: the policy has {policy.joint_dim} joints, the world's arm {joint_dim}")
+        for key, got, want in (("name", policy.name, run.model), ("method", policy.method, run.method)):
+            if got != want:  # e.g. another run's file copied into this run's folder
+                raise CheckpointError(
+                    f"{checkpoint}: key 'movgrasp.{key}' is {got!r} but this run is {run.name} ({key} {want!r}); "
+                    "refused: the checkpoint belongs to another model or method"
+                )
         del policy
         policy_factory = functools.partial(load_policy, str(checkpoint))
     jobs = [TrialJob(t.trial_seed, reset_options(t), t.episode_steps, {"task": t.task}) for t in trials]

@@ -1,7 +1,6 @@
 """Ground-truth tracking controller: the ceiling of the twin.
 
-Measures what the world allows before any learned policy is judged (issue "ceiling";
-notes/closed-loop.md, "Third check"): with the object's true position and velocity it
+Measures what the world allows before any learned policy is judged: with the object's true position and velocity it
 
 1. hovers above the object's lane upstream of the robot,
 2. blends onto the object's predicted position so the gripper meets it with matched velocity,

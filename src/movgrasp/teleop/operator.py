@@ -4,7 +4,7 @@ It plays the person who teaches by moving the leader arm while watching the foll
 and the belt: it **sees** the object with a reaction delay and some noise, **waits** for
 it to approach, **reaches** to intercept it, follows it, **closes the gripper when the
 object looks centred between the fingers** (so closing depends on what is seen, not on
-elapsed time: notes/closed-loop.md), **lifts**, and **returns** to the initial posture
+elapsed time), **lifts**, and **returns** to the initial posture
 inside the 14 s episode.
 
 Human variability (all per episode, from the seed):

@@ -40,7 +40,7 @@ class ObjectSpec:
         mass: kg.
         friction: sliding, torsional, rolling.
         condim: 6 with rolling friction makes round objects ride the belt instead of rolling
-            at 2/7 of its speed (notes/mujoco.md).
+            at 2/7 of its speed.
         upright: whether "tipped" is meaningful (false for balls and apples).
         wobble_m: apple only: amplitude of the side-to-side sway of its path.
         wobble_period_s: apple only: period of the sway.

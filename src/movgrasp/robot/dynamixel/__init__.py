@@ -1,4 +1,4 @@
-"""Dynamixel (Protocol 2.0, XM430-W350) backend of the OpenManipulator-X arm (issue 8).
+"""Dynamixel (Protocol 2.0, XM430-W350) backend of the OpenManipulator-X arm.
 
 Modules: ``tables`` (control table as data), ``bus`` (sync read/write on
 ``dynamixel_sdk``), ``calibration`` (ticks <-> rad/m, JSON files), ``calibrate`` (the

@@ -25,7 +25,7 @@
       <geom contype="1" conaffinity="6" condim="3" friction="1 0.005 0.0001"/>
       <default class="wall">
         <!-- Negative solref = direct stiffness/damping: a rolling ball bounces back at about
-             its incoming speed (notes/mujoco.md). -->
+             its incoming speed. -->
         <geom type="box" solref="-3000 -1" material="rail"/>
       </default>
     </default>

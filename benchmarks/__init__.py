@@ -1,0 +1,120 @@
+"""Benchmarks of every stage of the pipeline (``make bench`` = ``python -m benchmarks``).
+
+Writes ``reports/benchmarks.json`` and ``reports/benchmarks.md``: the machine, the library
+versions, and the median and spread of repeated timings of the twin (render, physics,
+closed-loop episode and its floor), the policies (one control step per model kind, and a
+causal Transformer for the paper's real-time argument, section I / V), augmentation
+(section III-A), training (section III-B), the Table I evaluation grid (section V-A) and a
+no-op ``dvc repro``. ``docs/benchmarks.md`` explains each key and its target.
+
+Modules, one per measured concept:
+
+``world``      render, physics alone, closed-loop episode, the episode's floor
+``policy``     policy steps of each model kind, the causal Transformer comparison
+``pipeline``   teaching logs, augmentation, training, evaluation grid, lock-step speed-up, repro
+``report``     targets, the JSON document and the markdown table
+``profiling``  cProfile of one episode / one lock-step batch (``--profile``)
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import sys
+import time
+from typing import Any, Callable, Sequence
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+
+def summarize(samples: Sequence[float], digits: int = 6) -> dict[str, Any]:
+    """Median and spread of repeated timings: ``median``, ``p10``, ``p90``, ``p99``, ``min``, ``max``, ``n``."""
+    values = np.asarray([float(s) for s in samples], dtype=np.float64)
+    if values.size == 0:
+        raise ValueError("summarize: no samples")
+    q = np.percentile(values, [10, 50, 90, 99])
+    out = {
+        "median": float(q[1]),
+        "p10": float(q[0]),
+        "p90": float(q[2]),
+        "p99": float(q[3]),
+        "min": float(values.min()),
+        "max": float(values.max()),
+        "n": int(values.size),
+    }
+    return {k: (round(v, digits) if isinstance(v, float) else v) for k, v in out.items()}
+
+
+def repeat(fn: Callable[[], Any], n: int, warmup: int = 0, scale: float = 1.0) -> list[float]:
+    """Run ``fn`` ``warmup`` times untimed, then ``n`` times; return the wall times x ``scale``."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(n):
+        start = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - start) * scale)
+    return times
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _ram_gib() -> float | None:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemTotal:"):
+                    return round(int(line.split()[1]) / 1024**2, 1)
+    except OSError:
+        pass
+    return None
+
+
+def _version(module: str) -> str | None:
+    try:
+        from importlib.metadata import version
+
+        return version(module)
+    except Exception:  # noqa: BLE001 - a missing distribution is reported as None
+        return None
+
+
+def machine_info() -> dict[str, Any]:
+    """CPU model, cores, RAM, Python, library versions and the load average now."""
+    try:
+        load = [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        load = None
+    affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {
+        "cpu": _cpu_model(),
+        "cores": os.cpu_count(),
+        "cores_usable": affinity,
+        "ram_gib": _ram_gib(),
+        "platform": platform.platform(),
+        "python": sys.version.split()[0],
+        "torch": _version("torch"),
+        "mujoco": _version("mujoco"),
+        "pytorch_lightning": _version("pytorch-lightning"),
+        "numpy": _version("numpy"),
+        "dvc": _version("dvc"),
+        "mujoco_gl": os.environ.get("MUJOCO_GL"),
+        "load_average_start": load,
+    }
+
+
+def finite(value: float) -> float | None:
+    """``value`` rounded, or None when it is not a finite number (JSON has no NaN)."""
+    return round(float(value), 6) if value is not None and math.isfinite(float(value)) else None

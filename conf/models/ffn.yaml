@@ -1,0 +1,20 @@
+# The paper's non-recurrent baseline (Fig. 7a): CNN + MLP from (i_t, a_t) only.
+kind: ffn
+encoder:
+  kind: keypoint      # keypoint (spatial softmax, EIPL SARNN) | cnn (plain CNN, EIPL CNNRNN)
+  channels: [8, 16, 16]   # output channels per convolution (EIPL SARNN: 16, 32 at full resolution; fewer here for CPU speed)
+  strides: [2, 2, 1]      # one stride per convolution
+  kernel_size: 3
+  negative_slope: 0.01    # LeakyReLU slope
+  num_keypoints: 8        # keypoint: attention maps; f_t has 2 x num_keypoints coordinates
+  temperature: 0.0001     # keypoint: spatial-softmax temperature (EIPL SARNN default)
+  feature_dim: 10         # cnn: size of f_t (EIPL CNNRNN)
+hidden_dim: 50          # size of the pre_output layer the PCA reads (Fig. 7a red box)
+mlp_dims: [100]         # ffn/tdnn: hidden layers before pre_output (unused by lstm/gru)
+negative_slope: 0.01    # LeakyReLU slope of the ffn/tdnn layers
+joint_dim: 5            # j1..j4 + gripper
+image_height: 64        # must match the dataset's frames
+image_width: 128
+image_channels: 3
+predict_image: false    # also predict the next frame (EIPL-style image loss); off in the paper
+image_scale: 4          # the predicted next frame is average-pooled by this factor

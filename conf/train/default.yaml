@@ -1,0 +1,21 @@
+# Training of one (method, model, seed) run (movgrasp.models.lightning_module.TrainConfig).
+max_epochs: 600          # full-batch epochs (= Adam steps); about 2-3 min for 27 x 140 steps on 2 CPU cores
+lr: 0.001                # Adam learning rate (EIPL default)
+weight_decay: 0.0
+batch_size: 0            # sequences per step; 0 = full batch
+gradient_clip_val: 0.0   # gradient-norm clip; 0 = off
+joint_noise_std: 0.3     # Gaussian noise on joint inputs, normalised units (EIPL 0.1 drifts in closed loop; 0.3 holds home)
+image_noise_std: 0.02    # Gaussian noise on images in [0, 1] (EIPL)
+image_noise_bank: 256    # image noise drawn per frame and step from this many pre-drawn frames (speed); 0 = fresh each step
+input_mixing: 0.5        # EIPL input_param p: joint input p*a_t + (1-p)*own previous prediction; 1 = sensor only
+input_mixing_mode: blend # blend (weighted mean) | sample (a_t with probability p, else the prediction)
+joint_input: measured    # measured | previous_command: what the model reads as a_t
+norm_low: 0.0            # joints scaled per joint to [norm_low, norm_high], bounds from the training set
+norm_high: 1.0
+joint_loss_weight: 1.0
+image_loss_weight: 0.1   # next-frame loss weight (EIPL 0.1); only when models.<name>.predict_image
+val_dataset: test        # validation every epoch on <paths.datasets>/<val_dataset>.npz
+num_workers: 0           # DataLoader workers, pinned (results differ between settings)
+num_threads: 1           # torch CPU threads, pinned (bits differ between counts; 1 is fastest on a shared 2-core CPU); 0 = torch default
+resume: true             # continue from <paths.models>/<run>/last.ckpt when present
+checkpoint_every_n_epochs: 10  # last.ckpt every n epochs and at the end; best.ckpt chosen among the same epochs

@@ -1,0 +1,349 @@
+"""Motion-generation models: (i_t, a_t) -> â_{t+1} (paper section III-B and its Fig. 7).
+
+Every model reads a camera frame i_t (through an image encoder, f_t = CNN(i_t)) and the
+joint vector a_t, and predicts the next joint command â_{t+1}. All work in normalised
+joint units; :class:`movgrasp.models.policy.Policy` converts to and from real units.
+
+``lstm``  the paper's model: f_t ⊕ a_t -> LSTM (hidden 50, the size the paper's PCA
+          shows) -> linear -> â_{t+1}.
+``gru``   the same with a GRU (the paper names GRU as an alternative recurrent layer).
+``ffn``   the paper's non-recurrent baseline (Fig. 7a, as in Levine et al. 2016):
+          f_t ⊕ a_t -> MLP -> ``pre_output`` (the layer whose output the paper's PCA
+          shows, the red box) -> linear -> â_{t+1}. It sees one frame only.
+``tdnn``  the paper's proposed fix for that baseline (section V, after Noda et al. 2014):
+          the same feed-forward net fed f_{t-1} ⊕ f_t ⊕ a_t (at t = 0, f_{-1} = f_0).
+
+Each model exposes its internal state at every step (LSTM h, GRU h, or the
+``pre_output`` activation), which the PCA analysis and ``Policy.state`` read.
+
+Shapes: B sequences (or parallel trials), T steps, E = feature size, J = joint count,
+D = state size (``hidden_dim``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Mapping, NamedTuple
+
+import torch
+from torch import nn
+
+from movgrasp.errors import ConfigError
+from movgrasp.models.encoders import EncoderConfig, build_encoder
+
+MODEL_KINDS = ("lstm", "gru", "ffn", "tdnn")
+MIXING_MODES = ("blend", "sample")
+
+
+@dataclass
+class ModelConfig:
+    """One entry of the model catalogue (``models.<name>`` in the config)."""
+
+    kind: str = "lstm"  # lstm | gru | ffn | tdnn
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    hidden_dim: int = 50  # LSTM/GRU state size, or the size of the ffn/tdnn `pre_output` layer
+    mlp_dims: list[int] = field(default_factory=lambda: [100])  # ffn/tdnn: hidden layers before `pre_output`
+    negative_slope: float = 0.01  # LeakyReLU slope of the ffn/tdnn layers
+    joint_dim: int = 5  # j1..j4 + gripper
+    image_height: int = 64
+    image_width: int = 128
+    image_channels: int = 3
+    predict_image: bool = False  # also predict the next frame (EIPL-style image loss); off in the paper config
+    image_scale: int = 4  # the predicted next frame is the real one average-pooled by this factor
+
+    def validate(self, key: str = "model") -> None:
+        """Raise :class:`ConfigError` naming ``key`` on a value outside its allowed range."""
+        if self.kind not in MODEL_KINDS:
+            raise ConfigError(f"{key}.kind: {self.kind!r} is not a model kind (allowed: {', '.join(MODEL_KINDS)})")
+        self.encoder.validate(f"{key}.encoder")
+        for name in ("hidden_dim", "joint_dim", "image_height", "image_width", "image_channels", "image_scale"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{key}.{name}: {getattr(self, name)} must be >= 1")
+        if any(int(d) < 1 for d in self.mlp_dims):
+            raise ConfigError(f"{key}.mlp_dims: {list(self.mlp_dims)} must be positive integers")
+        if self.predict_image and (self.image_height % self.image_scale or self.image_width % self.image_scale):
+            raise ConfigError(
+                f"{key}.image_scale: {self.image_scale} must divide the image size "
+                f"{self.image_height}x{self.image_width}"
+            )
+
+    @property
+    def image_shape(self) -> tuple[int, int, int]:
+        return (self.image_height, self.image_width, self.image_channels)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+# --------------------------------------------------------------------------- config parsing
+
+
+def _check_value(value: Any, hint: Any, key: str) -> Any:
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        errors = []
+        for option in inner:
+            try:
+                return _check_value(value, option, key)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(errors[0] if len(errors) == 1 else f"{key}: {value!r} is none of the allowed types")
+    if dataclasses.is_dataclass(hint):
+        return config_from_mapping(hint, value, key)
+    if origin is list:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{key}: expected a list, got {value!r}")
+        (inner,) = typing.get_args(hint) or (Any,)
+        return [_check_value(v, inner, f"{key}[{i}]") for i, v in enumerate(value)]
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key}: expected an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key}: expected a number, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected a string, got {value!r}")
+        return value
+    return value
+
+
+def config_from_mapping(cls: type, data: Any, key: str):
+    """Build dataclass ``cls`` from a plain mapping, naming ``key.<field>`` on a bad entry.
+
+    Unknown keys are refused (a typo must not silently fall back to a default).
+    """
+    if isinstance(data, cls):
+        return data
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{key}: expected a mapping of {cls.__name__} fields, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ConfigError(f"{key}.{unknown[0]}: unknown key (allowed: {', '.join(names)})")
+    kwargs = {name: _check_value(value, hints[name], f"{key}.{name}") for name, value in data.items()}
+    return cls(**kwargs)
+
+
+def model_config_from_mapping(data: Any, key: str = "model") -> ModelConfig:
+    """Parse and validate a :class:`ModelConfig` (``key`` is used in error messages)."""
+    cfg = config_from_mapping(ModelConfig, data, key)
+    cfg.validate(key)
+    return cfg
+
+
+# --------------------------------------------------------------------------- models
+
+
+class SequenceOutput(NamedTuple):
+    joints: torch.Tensor  # [B, T, J] predicted next joints â_{t+1} (normalised)
+    states: torch.Tensor  # [B, T, D] internal state after each step
+    images: torch.Tensor | None  # [B, T, C, H/s, W/s] predicted next frames, or None
+
+
+class MotionModel(nn.Module):
+    """Common interface: ``encode`` frames once, then run ``forward`` or ``step``.
+
+    ``forward`` runs whole sequences (training, offline analysis); ``step`` runs one
+    control step with an explicit ``carry`` (the recurrent state, or the previous
+    frame's features for ``tdnn``). Both give the same numbers for the same inputs.
+    """
+
+    kind = ""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = build_encoder(cfg.encoder, cfg.image_height, cfg.image_width, cfg.image_channels)
+        self.feature_dim = self.encoder.output_dim
+        self.joint_dim = cfg.joint_dim
+        self.state_dim = cfg.hidden_dim
+        self.image_decoder: nn.Module | None = None
+        if cfg.predict_image:
+            h, w = cfg.image_height // cfg.image_scale, cfg.image_width // cfg.image_scale
+            self.image_decoder = nn.Sequential(nn.Linear(self.state_dim, cfg.image_channels * h * w), nn.Sigmoid())
+            self._decoded_shape = (cfg.image_channels, h, w)
+
+    # -- to implement per model
+    def forward_parallel(self, features: torch.Tensor, joints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """[B, T, E], [B, T, J] -> predictions [B, T, J], states [B, T, D], sensor inputs only."""
+        raise NotImplementedError
+
+    def step(self, feature: torch.Tensor, joint: torch.Tensor, carry: Any = None):
+        """[B, E], [B, J], carry -> prediction [B, J], state [B, D], new carry (None = start)."""
+        raise NotImplementedError
+
+    # -- shared
+    def encode(self, images: torch.Tensor) -> torch.Tensor:
+        """Frames [F, C, H, W] scaled to [0, 1] -> features [F, E]."""
+        return self.encoder(images)
+
+    def decode_image(self, states: torch.Tensor) -> torch.Tensor:
+        """States [..., D] -> predicted next frames [..., C, H/s, W/s] (needs ``predict_image``)."""
+        return self.image_decoder(states).reshape(*states.shape[:-1], *self._decoded_shape)
+
+    def forward(
+        self,
+        features: torch.Tensor,
+        joints: torch.Tensor,
+        mixing: float = 1.0,
+        mixing_mode: str = "blend",
+    ) -> SequenceOutput:
+        """Run sequences: features [B, T, E], joint inputs [B, T, J] -> :class:`SequenceOutput`.
+
+        ``mixing`` is EIPL's ``input_param`` p: from t = 1 the joint input is
+        p * a_t + (1 - p) * â_t, the model's own previous prediction fed back
+        (``blend``), or with ``sample`` a_t with probability p and â_t otherwise, per
+        sequence and step. p = 1 uses the sensor only (and the fused fast path).
+        """
+        if mixing >= 1.0:
+            predictions, states = self.forward_parallel(features, joints)
+        else:
+            predictions, states = self._forward_mixed(features, joints, float(mixing), mixing_mode)
+        images = self.decode_image(states) if self.image_decoder is not None else None
+        return SequenceOutput(predictions, states, images)
+
+    def _forward_mixed(self, features, joints, mixing: float, mode: str):
+        if mode not in MIXING_MODES:
+            raise ConfigError(f"train.input_mixing_mode: {mode!r} (allowed: {', '.join(MIXING_MODES)})")
+        carry = None
+        previous = None
+        predictions, states = [], []
+        for t in range(features.shape[1]):
+            joint = joints[:, t]  # [B, J]
+            if previous is not None:
+                if mode == "blend":
+                    joint = mixing * joint + (1.0 - mixing) * previous
+                else:
+                    use_sensor = torch.rand(joint.shape[0], 1, device=joint.device) < mixing  # [B, 1]
+                    joint = torch.where(use_sensor, joint, previous)
+            previous, state, carry = self.step(features[:, t], joint, carry)
+            predictions.append(previous)
+            states.append(state)
+        return torch.stack(predictions, dim=1), torch.stack(states, dim=1)
+
+
+class RecurrentModel(MotionModel):
+    """f_t ⊕ a_t -> recurrent layer (hidden ``hidden_dim``) -> linear -> â_{t+1}."""
+
+    rnn_class: type[nn.RNNBase] = nn.LSTM
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__(cfg)
+        self.rnn = self.rnn_class(self.feature_dim + cfg.joint_dim, cfg.hidden_dim, batch_first=True)
+        self.head = nn.Linear(cfg.hidden_dim, cfg.joint_dim)
+
+    def forward_parallel(self, features, joints):
+        hidden, _ = self.rnn(torch.cat((features, joints), dim=-1))  # [B, T, D]
+        return self.head(hidden), hidden
+
+    def step(self, feature, joint, carry=None):
+        # One step with the recurrent layer's own weights through the fused cell
+        # (torch.lstm_cell / gru_cell): the same function as the sequence call, with
+        # far less per-call overhead (this loop also runs in training with feedback).
+        x = torch.cat((feature, joint), dim=-1)  # [B, E + J]
+        if carry is None:
+            zeros = x.new_zeros(x.shape[0], self.state_dim)
+            carry = (zeros, zeros) if self.kind == "lstm" else zeros
+        r = self.rnn
+        if self.kind == "lstm":
+            hidden, cell = torch.lstm_cell(x, carry, r.weight_ih_l0, r.weight_hh_l0, r.bias_ih_l0, r.bias_hh_l0)
+            carry = (hidden, cell)  # ([B, D], [B, D])
+        else:
+            hidden = torch.gru_cell(x, carry, r.weight_ih_l0, r.weight_hh_l0, r.bias_ih_l0, r.bias_hh_l0)
+            carry = hidden  # [B, D]
+        return self.head(hidden), hidden, carry
+
+
+class LSTMModel(RecurrentModel):
+    """The paper's model (Fig. 1b): CNN features ⊕ joints -> LSTM(50) -> next joints. State: h."""
+
+    kind = "lstm"
+    rnn_class = nn.LSTM
+
+
+class GRUModel(RecurrentModel):
+    """The paper's model with a GRU in place of the LSTM (section III-B). State: h."""
+
+    kind = "gru"
+    rnn_class = nn.GRU
+
+
+class FeedForwardModel(MotionModel):
+    """The paper's Fig. 7a baseline: (i_t, a_t) -> MLP -> ``pre_output`` -> â_{t+1}. State: ``pre_output``."""
+
+    kind = "ffn"
+    frames_in = 1
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__(cfg)
+        layers: list[nn.Module] = []
+        width = self.frames_in * self.feature_dim + cfg.joint_dim
+        for dim in cfg.mlp_dims:
+            layers += [nn.Linear(width, int(dim)), nn.LeakyReLU(cfg.negative_slope)]
+            width = int(dim)
+        self.mlp = nn.Sequential(*layers)
+        # The layer just before the action output (the red box of the paper's Fig. 7a).
+        self.pre_output = nn.Sequential(nn.Linear(width, cfg.hidden_dim), nn.LeakyReLU(cfg.negative_slope))
+        self.head = nn.Linear(cfg.hidden_dim, cfg.joint_dim)
+
+    def _predict(self, inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        state = self.pre_output(self.mlp(inputs))  # [..., D]
+        return self.head(state), state
+
+    def forward_parallel(self, features, joints):
+        return self._predict(torch.cat((features, joints), dim=-1))
+
+    def step(self, feature, joint, carry=None):
+        prediction, state = self._predict(torch.cat((feature, joint), dim=-1))
+        return prediction, state, None
+
+
+class TimeDelayModel(FeedForwardModel):
+    """The paper's proposed fix for the feed-forward baseline: frames t-1 and t (a TDNN).
+
+    Input f_{t-1} ⊕ f_t ⊕ a_t; at the first step f_{-1} = f_0. ``carry`` is f_{t-1}.
+    """
+
+    kind = "tdnn"
+    frames_in = 2
+
+    def forward_parallel(self, features, joints):
+        previous = torch.cat((features[:, :1], features[:, :-1]), dim=1)  # [B, T, E] f_{t-1}
+        return self._predict(torch.cat((previous, features, joints), dim=-1))
+
+    def step(self, feature, joint, carry=None):
+        previous = feature if carry is None else carry
+        prediction, state = self._predict(torch.cat((previous, feature, joint), dim=-1))
+        return prediction, state, feature
+
+
+MODEL_CLASSES: dict[str, type[MotionModel]] = {
+    "lstm": LSTMModel,
+    "gru": GRUModel,
+    "ffn": FeedForwardModel,
+    "tdnn": TimeDelayModel,
+}
+
+
+def build_model(cfg: ModelConfig | Mapping[str, Any], key: str = "model") -> MotionModel:
+    """The model named by ``cfg.kind`` (a :class:`ModelConfig` or a plain mapping of one)."""
+    if not isinstance(cfg, ModelConfig):
+        cfg = model_config_from_mapping(cfg, key)
+    else:
+        cfg.validate(key)
+    return MODEL_CLASSES[cfg.kind](cfg)

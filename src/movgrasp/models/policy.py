@@ -1,0 +1,157 @@
+"""Run-time policy: one control step (i_t, a_t) -> next joint command, in real units.
+
+Used unchanged by the simulated and the hardware control loops (paper section III-B,
+"the output (predicted) joint angles are used as motion command values"). It holds the
+recurrent state between steps and runs any number of trials in lock-step as one batch::
+
+    policy = Policy.from_checkpoint("models/proposed-lstm-s0/best.ckpt")
+    policy.reset(batch_size=8)
+    for t in range(140):
+        commands = policy.step(images, joints)   # uint8 [8, 64, 128, 3], float32 [8, 5] -> float32 [8, 5]
+        states = policy.state                    # float32 [8, 50] LSTM h after this step
+
+Input mixing (EIPL's ``input_param`` p): from the second step the joint input is
+p * sensor + (1 - p) * the previous prediction, in normalised units; p = 1 (the
+default) feeds the sensor only. A model trained to read the previous command
+(``joint_input: previous_command``) is fed its own previous prediction from the second
+step on; the measured joints are used at the first step only.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from movgrasp.errors import ConfigError, DataFormatError
+from movgrasp.models.checkpoint import PolicyCheckpoint, load_checkpoint
+
+
+class Policy:
+    """A trained model with its joint normalisation and per-trial state."""
+
+    def __init__(self, checkpoint: PolicyCheckpoint, input_mixing: float = 1.0, device: str = "cpu") -> None:
+        self.checkpoint = checkpoint
+        self.device = torch.device(device)
+        self.model = checkpoint.build_model().to(self.device)
+        self._lower, self._scale = checkpoint.normalizer.tensors(self.device)
+        self._low = float(checkpoint.normalizer.low)
+        self.input_mixing = input_mixing
+        self.reset(1)
+
+    @classmethod
+    def from_checkpoint(
+        cls,
+        path: str | Path,
+        *,
+        expected_kind: str | None = None,
+        input_mixing: float = 1.0,
+        device: str = "cpu",
+    ) -> "Policy":
+        """Load ``path`` (``torch.load(weights_only=True)``); raises :class:`~movgrasp.errors.CheckpointError`.
+
+        Also turns on flushing of denormal floats for this process (spatial softmax
+        produces them; without flushing a CPU step is several times slower).
+        """
+        torch.set_flush_denormal(True)
+        return cls(load_checkpoint(path, expected_kind=expected_kind), input_mixing=input_mixing, device=device)
+
+    # -- description
+    @property
+    def name(self) -> str:
+        return self.checkpoint.name
+
+    @property
+    def method(self) -> str:
+        return self.checkpoint.method
+
+    @property
+    def kind(self) -> str:
+        return self.checkpoint.kind
+
+    @property
+    def seed(self) -> int:
+        return self.checkpoint.seed
+
+    @property
+    def joint_input(self) -> str:
+        return self.checkpoint.joint_input
+
+    @property
+    def image_shape(self) -> tuple[int, int, int]:
+        return self.checkpoint.model_config.image_shape
+
+    @property
+    def joint_dim(self) -> int:
+        return self.checkpoint.model_config.joint_dim
+
+    @property
+    def state_dim(self) -> int:
+        return self.model.state_dim
+
+    @property
+    def input_mixing(self) -> float:
+        return self._mixing
+
+    @input_mixing.setter
+    def input_mixing(self, value: float) -> None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+            raise ConfigError(f"input_mixing: {value!r} must be a number in [0, 1] (1 = sensor only)")
+        self._mixing = float(value)
+
+    @property
+    def state(self) -> np.ndarray:
+        """float32 [B, D]: internal state after the last step (LSTM/GRU h, ffn/tdnn ``pre_output``)."""
+        if self._state is None:
+            return np.zeros((self._batch, self.state_dim), dtype=np.float32)
+        return self._state.cpu().numpy().copy()
+
+    # -- control
+    def reset(self, batch_size: int = 1) -> None:
+        """Start ``batch_size`` new trials (zero recurrent state, no previous prediction)."""
+        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+            raise ConfigError(f"batch_size: {batch_size!r} must be a positive integer")
+        self._batch = batch_size
+        self._carry = None
+        self._previous: torch.Tensor | None = None  # [B, J] previous prediction, normalised
+        self._state: torch.Tensor | None = None
+
+    def _check(self, image: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        image = np.asarray(image)
+        joints = np.asarray(joints, dtype=np.float32)
+        single = image.ndim == 3
+        if single:
+            image, joints = image[None], joints[None] if joints.ndim == 1 else joints
+        if image.dtype != np.uint8 or image.ndim != 4 or tuple(image.shape[1:]) != self.image_shape:
+            raise DataFormatError(
+                f"image: expected uint8 [{', '.join(map(str, self.image_shape))}] or [B, ...], "
+                f"got {image.dtype} {list(image.shape)}"
+            )
+        if joints.shape != (image.shape[0], self.joint_dim):
+            raise DataFormatError(f"joints: expected [{self.joint_dim}] or [B, {self.joint_dim}] matching the images, got {list(joints.shape)}")
+        if image.shape[0] != self._batch:
+            raise DataFormatError(f"image: batch of {image.shape[0]} but reset(batch_size={self._batch}); call reset first")
+        if not np.isfinite(joints).all():
+            raise DataFormatError("joints: NaN or infinite value")
+        return image, joints, single
+
+    @torch.inference_mode()
+    def step(self, image: np.ndarray, joints: np.ndarray) -> np.ndarray:
+        """One control step: image uint8 [H, W, 3] or [B, H, W, 3], joints [J] or [B, J] real units.
+
+        Returns the next joint command, float32 [J] or [B, J], in real units.
+        """
+        image, joints, single = self._check(image, joints)
+        frames = torch.from_numpy(image).to(self.device).permute(0, 3, 1, 2).float().div_(255.0)  # [B, C, H, W]
+        sensor = (torch.from_numpy(joints).to(self.device) - self._lower) * self._scale + self._low  # [B, J]
+        if self._previous is not None:
+            if self.joint_input == "previous_command":
+                sensor = self._previous
+            if self._mixing < 1.0:
+                sensor = self._mixing * sensor + (1.0 - self._mixing) * self._previous
+        feature = self.model.encode(frames)  # [B, E]
+        prediction, self._state, self._carry = self.model.step(feature, sensor, self._carry)
+        self._previous = prediction
+        command = ((prediction - self._low) / self._scale + self._lower).cpu().numpy().astype(np.float32)
+        return command[0] if single else command

@@ -1,0 +1,88 @@
+"""Stage ``train``: fit one (method, model, seed) run (paper section III-B).
+
+Reads ``<paths.datasets>/<method>.npz`` (training) and ``<paths.datasets>/<train.val_dataset>.npz``
+(validation), trains ``models.<model>`` with ``train`` and ``trainer`` settings, and writes
+``<paths.models>/<method>-<model>-s<seed>/`` with ``last.ckpt``, ``best.ckpt``,
+``metrics.csv`` and ``metrics.json``::
+
+    python -m movgrasp.train --config-dir . --config-name params hydra.run.dir=. \\
+        hydra.output_subdir=null hydra/job_logging=disabled hydra/hydra_logging=disabled \\
+        method=proposed model=lstm seed=0
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from movgrasp.stage import output_root, run_stage
+
+
+def _name(value: Any, key: str) -> str:
+    from movgrasp.errors import ConfigError
+
+    if not isinstance(value, str) or not value or "/" in value or value.startswith("."):
+        raise ConfigError(f"{key}: {value!r} must be a plain name (a file stem)")
+    return value
+
+
+def train_from_config(cfg: DictConfig) -> dict[str, Any]:
+    """Parse the composed config into dataclasses and call :func:`train_model`."""
+    from movgrasp.errors import ConfigError
+    from movgrasp.models.lightning_module import train_config_from_mapping, train_model, trainer_config_from_mapping
+    from movgrasp.models.policies import model_config_from_mapping
+
+    for logger in ("pytorch_lightning", "lightning_fabric", "lightning"):
+        logging.getLogger(logger).setLevel(logging.WARNING)  # no banners or tips on the stage's stderr
+    c = OmegaConf.to_container(cfg, resolve=True)
+    method = _name(c.get("method"), "method")
+    model = _name(c.get("model"), "model")
+    seed = c.get("seed")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"seed: {seed!r} must be a non-negative integer")
+    catalogue = c.get("models") or {}
+    if model not in catalogue:
+        raise ConfigError(f"model: {model!r} is not in models (known: {', '.join(sorted(catalogue)) or 'none'})")
+    model_cfg = model_config_from_mapping(catalogue[model], f"models.{model}")
+    train_cfg = train_config_from_mapping(c.get("train", {}))
+    trainer_cfg = trainer_config_from_mapping(c.get("trainer", {}))
+    paths = c.get("paths") or {}
+    for key in ("datasets", "models"):
+        if not isinstance(paths.get(key), str):
+            raise ConfigError(f"paths.{key}: missing (a folder path)")
+    datasets = Path(paths["datasets"])
+    out_dir = Path(output_root(paths["models"])) / f"{method}-{model}-s{seed}"
+    start = time.perf_counter()
+    metrics = train_model(
+        name=model,
+        method=method,
+        seed=seed,
+        model_cfg=model_cfg,
+        train_cfg=train_cfg,
+        trainer_cfg=trainer_cfg,
+        train_path=datasets / f"{method}.npz",
+        val_path=datasets / f"{train_cfg.val_dataset}.npz",
+        out_dir=out_dir,
+        model_key=f"models.{model}",
+    )
+    print(
+        f"movgrasp train: {out_dir}: {metrics['epochs']} epochs in {time.perf_counter() - start:.0f} s, "
+        f"train_loss {metrics['train_loss']:.5f}, val_loss {metrics['val_loss']:.5f}",
+        file=sys.stderr,
+    )
+    return metrics
+
+
+@hydra.main(version_base="1.3", config_path="../../conf", config_name="config")
+def main(cfg: DictConfig) -> None:
+    run_stage("train", lambda: train_from_config(cfg))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,83 @@
+"""The benchmark harness : ``python -m benchmarks --quick`` writes both reports.
+
+No timing is asserted: speed targets are reported beside the measures, never tested.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+# benchmarks/ sits at the repository root beside src/; pytest's `pythonpath` finds it.
+from benchmarks import summarize
+from benchmarks.__main__ import main
+from benchmarks.report import check_targets, render_markdown
+
+KEYS = (
+    "render_ms", "physics_episode_s", "episode_s", "augment_s", "train_epoch_s", "train_total_s", "eval_grid_s",
+    "transformer_step_ms",
+)
+STAT_KEYS = {"median", "p10", "p90", "n"}
+
+
+def _fake_results(quick: bool) -> dict:
+    stat = summarize([1.0, 2.0, 3.0])
+    return {
+        "machine": {"cpu": "cpu", "cores": 2, "cores_usable": 2, "ram_gib": 1.0, "python": "3", "torch": "t",
+                    "mujoco": "m", "pytorch_lightning": "l", "numpy": "n", "dvc": "d", "mujoco_gl": "egl",
+                    "load_average_start": [0.0, 0.0, 0.0], "load_average_end": [0.0, 0.0, 0.0]},
+        "settings": {"quick": quick, "episode_steps": 140, "lstm_weights": "trained"},
+        "episode_s": dict(stat, median=0.6),
+        "episode_over_floor": 1.2,
+        "policy_step_ms": {"lstm": dict(stat, params=10, weights="trained", cpu_p50=0.5, cpu_p99=0.9)},
+        "policy_step_ms_p50": {"lstm": 0.5},
+        "policy_step_ms_p99": {"lstm": 4.0},
+        "eval_grid_s": dict(stat, episodes=800, workers=2, batch_size=20),
+        "train_total_s": dict(stat, epochs=8),
+        "repro_noop_s": {"skipped": "no dvc.lock"},
+        "bench_total_s": 500.0,
+    }
+
+
+def test_targets_and_markdown_from_results():
+    results = _fake_results(quick=False)
+    targets = check_targets(results)
+    assert targets["episode_s"]["met"] is False
+    assert targets["episode_over_floor"]["met"] is True
+    assert targets["policy_step_ms_p50 (lstm)"]["met"] is True
+    assert targets["policy_step_ms_p99 (lstm)"]["met"] is False
+    assert targets["eval_grid_s"]["met"] is True
+    assert targets["train_total_s"]["met"] is None  # 8 epochs: not the paper's 600
+    assert targets["repro_noop_s"]["met"] is None
+    assert targets["bench_total_s"]["met"] is True
+    results["targets"] = targets
+    text = render_markdown(results)
+    assert "✓" in text and "✗" in text and "(n/a)" in text
+    assert "skipped: no dvc.lock" in text
+
+
+@pytest.mark.slow
+def test_quick_run_writes_both_reports(tmp_path):
+    code = main(["--quick", "--out", str(tmp_path), "--skip", "repro"])
+    data = json.loads((tmp_path / "benchmarks.json").read_text())
+    assert code == 0, data["errors"]
+    for key in KEYS:
+        assert STAT_KEYS <= set(data[key]), key
+    for kind in ("lstm", "gru", "ffn", "tdnn"):
+        assert STAT_KEYS <= set(data["policy_step_ms"][kind])
+        assert data["policy_step_ms_p50"][kind] > 0 and data["policy_step_ms_p99"][kind] > 0
+    assert data["transformer_step_ms_p50"] > 0 and data["transformer_step_ms_p99"] > 0
+    assert data["transformer_params"] > 0 and data["lstm_params"] > 0
+    assert data["episode_floor_s"] > 0 and data["episode_over_floor"] > 0
+    assert data["lockstep"]["speedup"] > 0
+    assert data["augment_s"]["sequences"] == 27 and data["augment_s"]["sources"] == 3
+    for key in ("cpu", "cores", "ram_gib", "python", "torch", "mujoco", "load_average_start"):
+        assert key in data["machine"]
+    assert data["settings"]["quick"] is True
+    assert set(data["targets"]) >= {"episode_s", "eval_grid_s", "train_total_s", "repro_noop_s"}
+    text = (tmp_path / "benchmarks.md").read_text()
+    for needle in ("# Benchmarks", "## Machine", "`episode_s`", "`transformer_step_ms`", "`eval_grid_s`",
+                   "`repro_noop_s`", "(n/a)", data["machine"]["cpu"]):
+        assert needle in text, needle
