@@ -9,6 +9,11 @@ teach:
   manual_limit: 3          # 3 of the 27 manual demonstrations
 train:
   max_epochs: 8
+  checkpoint_every_n_epochs: 1
+  per_method:
+    conventional:
+      batch_size: 0        # 3 manual demonstrations here: full batch
+      max_epochs: 8
 eval:
   workers: 0               # one process: the test machine runs other jobs beside it
   batch_size: 4

@@ -19,3 +19,12 @@ num_workers: 0           # DataLoader workers, pinned (results differ between se
 num_threads: 1           # torch CPU threads, pinned (bits differ between counts; 1 is fastest on a shared 2-core CPU); 0 = torch default
 resume: true             # continue from <paths.models>/<run>/last.ckpt when present
 checkpoint_every_n_epochs: 10  # last.ckpt every n epochs and at the end; best.ckpt chosen among the same epochs
+# Overrides for one method only. The 27 manual demonstrations hold 9x the unique frames of
+# the 3 slow ones (3780 vs 420), so a full-batch step costs 9x as much (about 31 min per
+# run here). Conventional runs instead take mini-batches of 3 sequences (about 420 frames
+# per step, as proposed's full batch) for 67 epochs = 603 steps (proposed: 600): the same
+# number of optimisation steps and the same frames encoded per step for both methods.
+per_method:
+  conventional:
+    batch_size: 3
+    max_epochs: 67

@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import subprocess
 import sys
@@ -49,8 +50,10 @@ def make_scratch_repo(source: Path, dest: Path, overrides: list[str]) -> Path:
 def repro(repo: Path, *args: str) -> tuple[float, str]:
     """``dvc repro`` in ``repo``; returns (seconds, combined output)."""
     dvc = Path(sys.executable).with_name("dvc")
+    # dvc.yaml's commands call `python`: this interpreter's (the venv's), not the first on PATH.
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     start = time.perf_counter()
-    proc = subprocess.run([str(dvc), "repro", *args], cwd=repo, text=True, capture_output=True)
+    proc = subprocess.run([str(dvc), "repro", *args], cwd=repo, text=True, capture_output=True, env=env)
     elapsed = time.perf_counter() - start
     if proc.returncode != 0:
         raise RuntimeError(f"dvc repro failed in {repo}:\n{proc.stdout}\n{proc.stderr}")

@@ -50,7 +50,12 @@ def train_from_config(cfg: DictConfig) -> dict[str, Any]:
     if model not in catalogue:
         raise ConfigError(f"model: {model!r} is not in models (known: {', '.join(sorted(catalogue)) or 'none'})")
     model_cfg = model_config_from_mapping(catalogue[model], f"models.{model}")
-    train_cfg = train_config_from_mapping(c.get("train", {}))
+    train_values = dict(c.get("train") or {})
+    per_method = train_values.pop("per_method", None) or {}
+    if not isinstance(per_method, dict) or not all(isinstance(v, dict) for v in per_method.values()):
+        raise ConfigError("train.per_method: must map a method name to a mapping of train keys")
+    train_values.update(per_method.get(method, {}))
+    train_cfg = train_config_from_mapping(train_values)
     trainer_cfg = trainer_config_from_mapping(c.get("trainer", {}))
     paths = c.get("paths") or {}
     for key in ("datasets", "models"):

@@ -33,6 +33,7 @@ import torch.nn.functional as F
 from pytorch_lightning.callbacks import ModelCheckpoint
 from pytorch_lightning.loggers import CSVLogger
 from pytorch_lightning.plugins.io import TorchCheckpointIO
+from pytorch_lightning.utilities.exceptions import SIGTERMException
 from torch.utils.data import DataLoader, Dataset
 
 from movgrasp.data.dataset import SequenceDataset, load_dataset
@@ -215,7 +216,8 @@ class _GatherBatch:
         b = self.ds.batch(ids)
         images = torch.from_numpy(np.ascontiguousarray(b.frames)).permute(0, 3, 1, 2).float().div_(255.0)
         batch = {
-            "images": images.contiguous(),  # float32 [U, C, H, W] in [0, 1], each distinct frame once
+            # float32 [U, C, H, W] in [0, 1], each distinct frame once (channels-last: see ConvStack)
+            "images": images.contiguous(memory_format=torch.channels_last),
             "frame_index": torch.from_numpy(b.frame_index),  # int64 [B, T] row of `images` per step
             "joints": torch.from_numpy(b.joints),  # float32 [B, T, J]
             "commands": torch.from_numpy(b.commands),  # float32 [B, T, J]
@@ -567,16 +569,19 @@ def train_model(
         plugins=[AtomicCheckpointIO()],
         default_root_dir=str(out_dir),
     )
+    interrupted = False
     try:
         with warnings.catch_warnings():
             # Resuming writes into the run's own folder on purpose; the pytree notice is Lightning's own.
             warnings.filterwarnings("ignore", message=r".*exists and is not empty.*")
             warnings.filterwarnings("ignore", message=r".*LeafSpec.*")
             trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path, weights_only=True)
+    except SIGTERMException:  # a SystemExit without a code: the stage would exit 0 unfinished
+        interrupted = True
     finally:
         if trainer.is_global_zero:
             _merge_metrics_csv(out_dir / "metrics.csv", previous_rows, start_epoch=_resumed_epoch(ckpt_path))
-    if trainer.received_sigterm:  # Lightning stops cleanly on SIGTERM; the run is not finished
+    if interrupted or trainer.received_sigterm:  # Lightning stops cleanly on SIGTERM; the run is not finished
         raise TrainingInterruptedError(
             f"{out_dir}: training stopped by SIGTERM after {int(trainer.current_epoch)} of {train_cfg.max_epochs} epochs; "
             f"{last} holds the last epoch: run the stage again to resume"

@@ -1,0 +1,112 @@
+"""Model shapes, sequence/step equivalence and config parsing (no training)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from movgrasp.errors import ConfigError
+from movgrasp.models import MODEL_KINDS, ModelConfig, build_model, model_config_from_mapping
+from movgrasp.models.lightning_module import TrainConfig, TrainerConfig
+
+from tiny_data import tiny_model_config
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+
+
+@pytest.mark.parametrize("encoder", ["keypoint", "cnn"])
+@pytest.mark.parametrize("kind", MODEL_KINDS)
+def test_forward_shapes(kind, encoder):
+    torch.manual_seed(0)
+    cfg = tiny_model_config(kind, encoder)
+    model = build_model(cfg)
+    frames = torch.rand(7, 3, 64, 128)  # [U, C, H, W] unique frames
+    features = model.encode(frames)
+    feature_dim = 2 * cfg.encoder.num_keypoints if encoder == "keypoint" else cfg.encoder.feature_dim
+    assert features.shape == (7, feature_dim)
+    if encoder == "keypoint":  # expected coordinates of a soft-argmax lie in the frame
+        assert features.min() >= 0 and features.max() <= 1
+    index = torch.randint(0, 7, (3, 11))
+    out = model(features[index], torch.rand(3, 11, 5))
+    assert out.joints.shape == (3, 11, 5)
+    assert out.states.shape == (3, 11, cfg.hidden_dim)
+    assert out.images is None
+
+
+def test_paper_lstm_sizes():
+    model = build_model(ModelConfig())
+    assert model.state_dim == 50 and isinstance(model.rnn, torch.nn.LSTM)
+    assert model.rnn.input_size == model.feature_dim + 5
+
+
+def test_next_image_head_shape():
+    cfg = dataclasses.replace(tiny_model_config("gru"), predict_image=True, image_scale=4)
+    model = build_model(cfg)
+    out = model(model.encode(torch.rand(2, 3, 64, 128))[torch.zeros(2, 5, dtype=torch.long)], torch.rand(2, 5, 5))
+    assert out.images.shape == (2, 5, 3, 16, 32)
+
+
+@pytest.mark.parametrize("kind", MODEL_KINDS)
+def test_step_equals_sequence(kind):
+    """Running step by step with the carry gives the whole-sequence forward."""
+    torch.manual_seed(1)
+    model = build_model(tiny_model_config(kind)).eval()
+    features, joints = torch.rand(2, 9, 8), torch.rand(2, 9, 5)
+    with torch.no_grad():
+        whole = model(features, joints)
+        carry, preds, states = None, [], []
+        for t in range(9):
+            p, s, carry = model.step(features[:, t], joints[:, t], carry)
+            preds.append(p)
+            states.append(s)
+    torch.testing.assert_close(torch.stack(preds, 1), whole.joints, atol=1e-5, rtol=1e-4)
+    torch.testing.assert_close(torch.stack(states, 1), whole.states, atol=1e-5, rtol=1e-4)
+
+
+def test_mixing_one_is_sensor_only_and_zero_ignores_sensor():
+    torch.manual_seed(2)
+    model = build_model(tiny_model_config("lstm")).eval()
+    features, joints = torch.rand(2, 6, 8), torch.rand(2, 6, 5)
+    with torch.no_grad():
+        torch.testing.assert_close(model(features, joints, mixing=1.0).joints, model._forward_mixed(features, joints, 1.0, "blend")[0])
+        a = model(features, joints, mixing=0.0).joints
+        other = joints.clone()
+        other[:, 1:] = 5.0  # from t = 1 the sensor is ignored entirely at p = 0
+        torch.testing.assert_close(a, model(features, other, mixing=0.0).joints)
+
+
+def test_unknown_model_kind_and_keys():
+    with pytest.raises(ConfigError, match=r"models.x.kind: 'rnn' is not a model kind"):
+        model_config_from_mapping({"kind": "rnn"}, "models.x")
+    with pytest.raises(ConfigError, match=r"models.x.hiden_dim: unknown key"):
+        model_config_from_mapping({"hiden_dim": 3}, "models.x")
+    with pytest.raises(ConfigError, match=r"models.x.encoder.strides"):
+        model_config_from_mapping({"encoder": {"channels": [4, 8], "strides": [2]}}, "models.x")
+    with pytest.raises(ConfigError, match=r"models.x.hidden_dim: expected an integer"):
+        model_config_from_mapping({"hidden_dim": "50"}, "models.x")
+
+
+@pytest.mark.parametrize("kind", MODEL_KINDS)
+def test_model_yaml_mirrors_dataclass(kind):
+    data = yaml.safe_load((CONF / "models" / f"{kind}.yaml").read_text())
+    assert data == dataclasses.replace(ModelConfig(), kind=kind).to_dict()
+
+
+@pytest.mark.parametrize("name,cls", [("train/default", TrainConfig), ("trainer/cpu", TrainerConfig)])
+def test_yaml_mirrors_defaults(name, cls):
+    data = yaml.safe_load((CONF / f"{name}.yaml").read_text())
+    data.pop("per_method", None)  # per-method overrides, applied by the train stage
+    assert data == dataclasses.asdict(cls())
+
+
+def test_trainer_configs_parse():
+    from movgrasp.models.lightning_module import trainer_config_from_mapping
+
+    for name in ("cpu", "gpu", "ddp"):
+        cfg = trainer_config_from_mapping(yaml.safe_load((CONF / "trainer" / f"{name}.yaml").read_text()))
+        assert cfg.deterministic
+    assert trainer_config_from_mapping(yaml.safe_load((CONF / "trainer" / "ddp.yaml").read_text())).strategy == "ddp"

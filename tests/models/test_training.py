@@ -1,0 +1,167 @@
+"""Real Lightning training on tiny synthetic datasets: loss, reproducibility, resume, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from movgrasp.data.dataset import save_dataset
+from movgrasp.errors import CheckpointError, ConfigError, DataFormatError, UpstreamMissingError
+from movgrasp.models import Policy, load_checkpoint
+from movgrasp.models.lightning_module import TrainConfig, TrainerConfig, TrainingDivergedError, train_model
+
+from tiny_data import make_dataset, tiny_model_config
+
+EPOCHS = 12
+
+
+def run(datasets_dir: Path, out_dir: Path, kind: str = "lstm", seed: int = 0, **train) -> dict:
+    cfg = TrainConfig(**{"max_epochs": EPOCHS, "lr": 0.01, "checkpoint_every_n_epochs": 1, **train})
+    return train_model(
+        name=kind,
+        method="proposed",
+        seed=seed,
+        model_cfg=tiny_model_config(kind),
+        train_cfg=cfg,
+        trainer_cfg=TrainerConfig(),
+        train_path=datasets_dir / "proposed.npz",
+        val_path=datasets_dir / "test.npz",
+        out_dir=out_dir,
+    )
+
+
+def weights(path: Path) -> dict[str, torch.Tensor]:
+    return torch.load(path, weights_only=True)["state_dict"]
+
+
+@pytest.fixture(scope="module")
+def trained(datasets_dir, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("run") / "proposed-lstm-s0"
+    run(datasets_dir, out)
+    return out
+
+
+def test_training_lowers_loss_and_writes_outputs(trained):
+    assert {p.name for p in trained.iterdir()} >= {"last.ckpt", "best.ckpt", "metrics.csv", "metrics.json"}
+    log = pd.read_csv(trained / "metrics.csv")
+    assert list(log["epoch"]) == list(range(EPOCHS))  # one row per epoch, validated every epoch
+    assert log["val_loss"].notna().all() and log["train_loss"].notna().all()
+    metrics = json.loads((trained / "metrics.json").read_text())
+    assert metrics["epochs"] == EPOCHS
+    assert metrics["val_loss"] < 0.5 * log["val_loss"].iloc[0]
+    assert metrics["best_val_loss"] == pytest.approx(log["val_loss"].min())
+    assert metrics["best_epoch"] == int(log["val_loss"].idxmin())
+    assert metrics["val_loss"] == pytest.approx(log["val_loss"].iloc[-1], rel=1e-5)
+
+
+def test_checkpoint_carries_training_bounds(trained, datasets_dir):
+    ckpt = load_checkpoint(trained / "last.ckpt", expected_kind="lstm")
+    from movgrasp.data.dataset import load_dataset
+
+    train = load_dataset(datasets_dir / "proposed.npz")
+    values = np.concatenate([train.joints[train.mask], train.commands[train.mask]])
+    np.testing.assert_array_equal(ckpt.normalizer.lower, values.min(0))
+    np.testing.assert_array_equal(ckpt.normalizer.upper, values.max(0))
+    assert ckpt.method == "proposed" and ckpt.seed == 0 and ckpt.epoch == EPOCHS - 1
+    assert Policy.from_checkpoint(trained / "best.ckpt").kind == "lstm"
+
+
+def test_same_seed_same_weights(trained, datasets_dir, tmp_path):
+    run(datasets_dir, tmp_path / "again")
+    a, b = weights(trained / "last.ckpt"), weights(tmp_path / "again" / "last.ckpt")
+    assert a.keys() == b.keys()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert (trained / "metrics.json").read_bytes() == (tmp_path / "again" / "metrics.json").read_bytes()
+
+
+def test_resume_continues_from_last_epoch(datasets_dir, tmp_path):
+    out = tmp_path / "run"
+    run(datasets_dir, out, max_epochs=3, checkpoint_every_n_epochs=2)
+    assert load_checkpoint(out / "last.ckpt").epoch == 2  # written at epoch 2 of 3 and after the last
+    first = weights(out / "last.ckpt")
+    metrics = run(datasets_dir, out, max_epochs=5, checkpoint_every_n_epochs=2)
+    assert metrics["epochs"] == 5
+    assert load_checkpoint(out / "last.ckpt").epoch == 4
+    assert list(pd.read_csv(out / "metrics.csv")["epoch"]) == [0, 1, 2, 3, 4]
+    assert not all(torch.equal(first[k], v) for k, v in weights(out / "last.ckpt").items())
+    # Finished: running again trains nothing more.
+    assert run(datasets_dir, out, max_epochs=5, checkpoint_every_n_epochs=2)["epochs"] == 5
+
+
+def test_resume_refuses_other_model(datasets_dir, tmp_path):
+    out = tmp_path / "run"
+    run(datasets_dir, out, max_epochs=1)
+    with pytest.raises(CheckpointError, match=r"last.ckpt: key 'movgrasp.model_kind' is 'lstm', expected a 'gru'"):
+        run(datasets_dir, out, kind="gru", max_epochs=2)
+
+
+@pytest.mark.parametrize("kind", ["gru", "ffn", "tdnn"])
+def test_other_models_train(datasets_dir, tmp_path, kind):
+    metrics = run(datasets_dir, tmp_path / kind, kind=kind, max_epochs=2, input_mixing=1.0, joint_input="previous_command")
+    assert np.isfinite(metrics["val_loss"])
+    assert Policy.from_checkpoint(tmp_path / kind / "last.ckpt").joint_input == "previous_command"
+
+
+def test_next_image_loss_option(datasets_dir, tmp_path):
+    cfg = dataclasses.replace(tiny_model_config("lstm"), predict_image=True)
+    train_model(
+        name="lstm", method="proposed", seed=0, model_cfg=cfg, train_cfg=TrainConfig(max_epochs=1),
+        trainer_cfg=TrainerConfig(), train_path=datasets_dir / "proposed.npz",
+        val_path=datasets_dir / "test.npz", out_dir=tmp_path / "img",
+    )
+    assert "val_image_loss" in pd.read_csv(tmp_path / "img" / "metrics.csv").columns
+
+
+def test_nan_loss_stops_naming_epoch_and_checkpoint(datasets_dir, tmp_path):
+    with pytest.raises(TrainingDivergedError, match=r"training stopped at epoch \d+: .*last good checkpoint: .*last.ckpt \(epoch \d+\)"):
+        run(datasets_dir, tmp_path / "nan", lr=1e30, max_epochs=20)
+
+
+def test_missing_dataset(datasets_dir, tmp_path):
+    with pytest.raises(UpstreamMissingError, match=r"nowhere.npz not found: run the 'augment' stage"):
+        train_model(
+            name="lstm", method="proposed", seed=0, model_cfg=tiny_model_config(), train_cfg=TrainConfig(),
+            trainer_cfg=TrainerConfig(), train_path=tmp_path / "nowhere.npz",
+            val_path=datasets_dir / "test.npz", out_dir=tmp_path / "x",
+        )
+
+
+def test_empty_dataset(datasets_dir, tmp_path):
+    ds = make_dataset()
+    path = tmp_path / "empty.npz"
+    arrays = {k: getattr(ds, k)[:0] for k in ("frame_index", "joints", "commands", "mask", "source", "speed_ratio", "delay_steps")}
+    from movgrasp.io import save_npz
+
+    save_npz(path, frames=ds.frames, meta=np.array(json.dumps({**ds.meta, "cropped_steps": []})), **arrays)
+    with pytest.raises(DataFormatError, match=r"empty.npz: key 'frame_index'.*at least 1 sequence"):
+        train_model(
+            name="lstm", method="proposed", seed=0, model_cfg=tiny_model_config(), train_cfg=TrainConfig(),
+            trainer_cfg=TrainerConfig(), train_path=path, val_path=datasets_dir / "test.npz", out_dir=tmp_path / "x",
+        )
+
+
+def test_image_size_mismatch(datasets_dir, tmp_path):
+    path = tmp_path / "small.npz"
+    save_dataset(path, make_dataset(image_shape=(32, 64, 3)))
+    with pytest.raises(ConfigError, match=r"small.npz: key 'frames' holds images of \[32, 64, 3\] but models.lstm.image_height"):
+        train_model(
+            name="lstm", method="proposed", seed=0, model_cfg=tiny_model_config(), train_cfg=TrainConfig(),
+            trainer_cfg=TrainerConfig(), train_path=path, val_path=datasets_dir / "test.npz", out_dir=tmp_path / "x",
+        )
+
+
+def test_bad_train_config():
+    from movgrasp.models.lightning_module import train_config_from_mapping
+
+    with pytest.raises(ConfigError, match=r"train.input_mixing: 1.5 must lie in \[0, 1\]"):
+        train_config_from_mapping({"input_mixing": 1.5})
+    with pytest.raises(ConfigError, match=r"train.joint_input: 'commands'"):
+        train_config_from_mapping({"joint_input": "commands"})
+    with pytest.raises(ConfigError, match=r"train.max_epoch: unknown key"):
+        train_config_from_mapping({"max_epoch": 3})

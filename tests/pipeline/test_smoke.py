@@ -1,0 +1,154 @@
+"""The whole DVC pipeline on the small config, for real, in a scratch copy of the repository.
+
+One `dvc repro` of experiment=ci builds every stage; the tests then check the outputs,
+that a second `dvc repro` does nothing, that changing one evaluation parameter re-runs
+only the stages that depend on it, a queued two-experiment `dvc exp` sweep, and a Hydra
+multirun of two training jobs.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from movgrasp.data.dataset import load_dataset
+from movgrasp.data.episode import list_episodes, read_episode
+from movgrasp.smoke import make_scratch_repo, repro
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+
+
+def _run(cmd, cwd, check=True):
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"{' '.join(map(str, cmd))} failed:\n{proc.stdout}\n{proc.stderr}")
+    return proc
+
+
+def _ran_stages(output: str) -> set[str]:
+    return {line.split("'")[1] for line in output.splitlines() if line.startswith("Running stage '")}
+
+
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory):
+    repo = make_scratch_repo(ROOT, tmp_path_factory.mktemp("smoke") / "repo", ["experiment=ci"])
+    seconds, output = repro(repo)
+    print(f"small-config dvc repro: {seconds:.1f} s")
+    return repo, output
+
+
+def test_every_declared_output_exists_and_is_well_formed(pipeline):
+    repo, output = pipeline
+    params = yaml.safe_load((repo / "params.yaml").read_text())
+    lock = yaml.safe_load((repo / "dvc.lock").read_text())
+    runs = params["runs"]
+    assert set(lock["stages"]) == {"teach", "augment", "report"} | {f"{s}@{r}" for s in ("train", "evaluate") for r in runs}
+    for name, stage in lock["stages"].items():
+        for out in stage.get("outs", []):
+            assert (repo / out["path"]).exists(), f"{name}: declared output {out['path']} missing"
+    # raw logs and datasets read back through their validating readers
+    assert len(list_episodes(repo / "data/raw/slow")) == 3
+    assert len(list_episodes(repo / "data/raw/manual")) == params["teach"]["manual_limit"]
+    for path in list_episodes(repo / "data/raw/slow"):
+        assert read_episode(path).meta["source"] == "sim"
+    assert len(load_dataset(repo / "data/datasets/proposed.npz")) == 27
+    for run in runs:
+        metrics = json.loads((repo / "models" / run / "metrics.json").read_text())
+        assert metrics["epochs"] == params["train"]["max_epochs"]
+        trials = pd.read_csv(repo / "results" / run / "trials.csv")
+        assert len(trials) > 0 and set(trials["success"]) <= {0, 1}
+    # no stray Hydra folders
+    assert not (repo / "outputs").exists() and not (repo / "multirun").exists()
+
+
+def test_table1_has_its_cells(pipeline):
+    repo, _ = pipeline
+    params = yaml.safe_load((repo / "params.yaml").read_text())
+    table = pd.read_csv(repo / "reports/tables/table1.csv")
+    assert list(table.columns) == [
+        "row", "method", "model", "positions", "condition", "successes", "trials",
+        "success_rate", "ci_low", "ci_high", "paper_success_rate",
+    ]
+    table1 = params["eval"]["tasks"]["table1"]
+    lanes = set(table1["lanes"])
+    positions = {"taught" if lane in params["eval"]["taught_lanes"] else "untaught" for lane in lanes}
+    for method in ("proposed", "conventional"):
+        cells = table[(table.method == method) & (table.model == "lstm")]
+        for condition in table1["conditions"]:
+            for pos in positions:
+                cell = cells[(cells.condition == condition) & (cells.positions == pos)]
+                assert len(cell) == 1, (method, condition, pos)
+                n_lanes = sum(1 for lane in lanes if (lane in params["eval"]["taught_lanes"]) == (pos == "taught"))
+                assert int(cell.trials.iloc[0]) == n_lanes * table1["trials"]
+                assert 0.0 <= cell.ci_low.iloc[0] <= cell.success_rate.iloc[0] <= cell.ci_high.iloc[0] <= 1.0
+    assert (repo / "reports/report.md").read_text().strip()
+
+
+def test_second_repro_does_nothing(pipeline):
+    repo, _ = pipeline
+    start = time.perf_counter()
+    seconds, output = repro(repo)
+    assert _ran_stages(output) == set(), output
+    print(f"no-op dvc repro: {time.perf_counter() - start:.1f} s")
+    status = _run([BIN / "dvc", "status"], repo).stdout
+    assert "up to date" in status
+
+
+def test_changing_trial_count_reruns_only_evaluate_and_report(pipeline):
+    repo, _ = pipeline
+    params = yaml.safe_load((repo / "params.yaml").read_text())
+    trials = params["eval"]["tasks"]["table1"]["trials"]
+    _run([sys.executable, "-m", "movgrasp.compose", "experiment=ci", f"eval.tasks.table1.trials={trials + 1}"], repo)
+    try:
+        _, output = repro(repo)
+        expected = {"report"} | {f"evaluate@{run}" for run in params["runs"]}
+        assert _ran_stages(output) == expected, output
+    finally:
+        _run([sys.executable, "-m", "movgrasp.compose", "experiment=ci"], repo)
+        repro(repo)
+
+
+def test_queued_two_experiment_sweep(pipeline):
+    repo, _ = pipeline
+    _run(["git", "add", "-A"], repo)
+    _run(["git", "commit", "-qm", "pipeline outputs", "--allow-empty"], repo)
+    dvc = str(BIN / "dvc")
+    _run([dvc, "exp", "run", "--queue", "-S", "experiment=ci", "-S", "report.probe.folds=2,3"], repo)
+    _run([dvc, "queue", "start", "-j", "1"], repo)
+    deadline = time.time() + 600
+    while time.time() < deadline:
+        status = _run([dvc, "queue", "status"], repo).stdout
+        if "Queued" not in status and "Running" not in status:
+            break
+        time.sleep(3)
+    assert status.count("Success") == 2, status
+    shown = json.loads(_run([dvc, "exp", "show", "--json"], repo).stdout)
+    assert shown  # both experiments are listed with their params and metrics
+    _run([dvc, "queue", "stop"], repo, check=False)
+
+
+def test_hydra_multirun_of_two_training_jobs(pipeline):
+    repo, _ = pipeline
+    sweep = repo / "sweeps" / "test"
+    _run(
+        [sys.executable, "-m", "movgrasp.train", "-m", "--config-dir", ".", "--config-name", "params",
+         "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={sweep}",
+         "hydra/job_logging=disabled", "hydra/hydra_logging=disabled",
+         "method=proposed", "model=lstm,ffn", "train.max_epochs=2"],
+        repo,
+    )
+    for job, model in ((0, "lstm"), (1, "ffn")):
+        out = sweep / str(job) / "models" / f"proposed-{model}-s0"
+        assert (out / "last.ckpt").is_file() and (out / "metrics.json").is_file()
+    # the pipeline's own outputs were not touched by the sweep
+    assert json.loads((repo / "models/proposed-lstm-s0/metrics.json").read_text())["epochs"] != 2
