@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -464,12 +465,49 @@ class LastCheckpoint(pl.Callback):
             trainer.save_checkpoint(self.path)
 
 
+def _rebase_paths(value: Any, convert) -> Any:
+    """Apply ``convert`` to every path string (and dict key) in a callback's state."""
+    if isinstance(value, dict):
+        return {_rebase_paths(k, convert): _rebase_paths(v, convert) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_rebase_paths(v, convert) for v in value)
+    return convert(value) if isinstance(value, str) else value
+
+
 class AtomicCheckpointIO(TorchCheckpointIO):
-    """Checkpoints written to a temporary file and renamed (never a half-written ``last.ckpt``)."""
+    """Checkpoints written to a temporary file and renamed (never a half-written ``last.ckpt``).
+
+    Lightning's checkpoint callbacks store absolute paths (``dirpath``, ``best_model_path``,
+    ``best_k_models``). They are saved relative to the checkpoint's folder and made
+    absolute again on load, so the same run gives the same bytes in any clone.
+    """
 
     def save_checkpoint(self, checkpoint: dict[str, Any], path, storage_options=None) -> None:
+        folder = os.path.abspath(os.path.dirname(path))
+
+        def relative(text: str) -> str:
+            if os.path.isabs(text) and (text == folder or text.startswith(folder + os.sep)):
+                return "@run/" + os.path.relpath(text, folder)
+            return text
+
+        checkpoint = dict(checkpoint)
+        if "callbacks" in checkpoint:
+            checkpoint["callbacks"] = _rebase_paths(checkpoint["callbacks"], relative)
         with atomic_path(path) as tmp:
             torch.save(checkpoint, tmp)
+
+    def load_checkpoint(self, path, map_location=None, weights_only=None) -> dict[str, Any]:
+        checkpoint = torch.load(path, map_location=map_location or "cpu", weights_only=True)
+        folder = os.path.abspath(os.path.dirname(path))
+
+        def absolute(text: str) -> str:
+            if text.startswith("@run/"):
+                return os.path.normpath(os.path.join(folder, text[len("@run/"):]))
+            return text
+
+        if "callbacks" in checkpoint:
+            checkpoint["callbacks"] = _rebase_paths(checkpoint["callbacks"], absolute)
+        return checkpoint
 
 
 # --------------------------------------------------------------------------- entry point
