@@ -3,7 +3,7 @@
 Raw logs (``read_episode``) and datasets (``load_dataset``) get arbitrary bytes, arbitrary
 arrays under the right keys, and headers claiming any shape; trials tables
 (``read_trials``) get arbitrary bytes and arbitrary CSV text. Anything but a
-:class:`~movgrasp.errors.DataFormatError` fails the test; each example has a deadline.
+:class:`~movgrasp.errors.DataFormatError` fails the test; a hang fails by the per-test timeout.
 (Bit flips and cuts of a good raw log: tests/data/test_episode.py.)
 """
 
@@ -27,8 +27,12 @@ from movgrasp.errors import DataFormatError
 
 from faultkit import make_dataset
 
-FUZZ = settings(max_examples=60, deadline=2000, suppress_health_check=[HealthCheck.function_scoped_fixture,
+# No per-example deadline (the test machine is shared and its timing noisy); a hang is
+# caught by the per-test timeout instead.
+FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                         HealthCheck.too_slow])
+pytestmark = pytest.mark.timeout(300)
+
 EPISODE_KEYS = ("images", "joints", "commands", "timestamps", "meta")
 
 dtypes = st.sampled_from([np.uint8, np.int32, np.int64, np.float16, np.float32, np.float64, np.bool_, "<U8"])
