@@ -83,3 +83,17 @@ def video_file(tmp_path_factory) -> Path:
         writer.write(frame)
     writer.release()
     return path
+
+
+@pytest.fixture
+def ctrl_c():
+    """Make SIGINT raise KeyboardInterrupt, as at a terminal.
+
+    A shell starts background jobs (CI runners, `cmd &`) with SIGINT ignored, and Python
+    then keeps it ignored; the Ctrl-C tests need the interactive behaviour.
+    """
+    import signal
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)

@@ -97,7 +97,7 @@ def test_torque_off_on_an_exception(emulated_bus, calibration_files):
     assert emu.writes("torque_enable")[-1][2] == 0
 
 
-def test_torque_off_on_sigint(emulated_bus, calibration_files):
+def test_torque_off_on_sigint(emulated_bus, calibration_files, ctrl_c):
     emu = emulated_bus()
     robot = make_follower(emu, calibration_files[0])
     threading.Timer(0.15, lambda: os.kill(os.getpid(), signal.SIGINT)).start()

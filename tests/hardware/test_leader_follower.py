@@ -116,7 +116,7 @@ def test_stop_key_and_overrun_watchdog(emulated_bus, calibration_files, video_fi
     assert ep.meta["overruns"] >= 1
 
 
-def test_sigint_during_recording_turns_torque_off(emulated_bus, calibration_files, video_file, tmp_path):
+def test_sigint_during_recording_turns_torque_off(emulated_bus, calibration_files, video_file, tmp_path, ctrl_c):
     leader_emu, follower_emu, leader, follower = make_pair(emulated_bus, calibration_files, video_file)
     threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
     config = RecordConfig(out_dir=str(tmp_path), episode_steps=1000, period_s=0.02, lanes=("A",))
