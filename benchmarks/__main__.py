@@ -120,7 +120,9 @@ def main(argv: list[str] | None = None) -> int:
     augment_cfg = augment_config_from_dict(params["augment"]) if params.get("augment") else AugmentConfig()
     catalogue = params.get("models") or {k: {"kind": k} for k in ("lstm", "gru", "ffn", "tdnn")}
     models = {k: model_config_from_mapping(v, f"models.{k}") for k, v in catalogue.items()}
-    train_cfg = train_config_from_mapping(params["train"]) if params.get("train") else TrainConfig()
+    # proposed-lstm is timed: the per-method overrides (conventional's budget) do not apply.
+    train_values = {k: v for k, v in (params.get("train") or {}).items() if k != "per_method"}
+    train_cfg = train_config_from_mapping(train_values) if train_values else TrainConfig()
     trainer_cfg = trainer_config_from_mapping(params["trainer"]) if params.get("trainer") else TrainerConfig()
     if sizes.train_max_epochs is not None:
         train_cfg = dataclasses.replace(train_cfg, max_epochs=sizes.train_max_epochs)

@@ -33,6 +33,16 @@ FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthChe
                                                                         HealthCheck.too_slow])
 pytestmark = pytest.mark.timeout(300)
 
+
+@pytest.fixture(autouse=True)
+def _gradual_underflow():
+    """Training elsewhere in the session sets torch's flush-to-zero mode; hypothesis's
+    float strategies need IEEE subnormals, so it is off while these examples run."""
+    import torch
+
+    torch.set_flush_denormal(False)
+    yield
+
 EPISODE_KEYS = ("images", "joints", "commands", "timestamps", "meta")
 
 dtypes = st.sampled_from([np.uint8, np.int32, np.int64, np.float16, np.float32, np.float64, np.bool_, "<U8"])
