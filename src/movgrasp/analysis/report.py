@@ -286,10 +286,10 @@ def _pca_panels(items: list[PolicyStates], kinds: list[str], primary: str) -> li
         if p.kind in kinds:
             first.setdefault((p.method, p.model), p)
     panels = []
-    for key in _policy_order(first, primary):
+    for index, key in enumerate(_policy_order(first, primary)):
         p = first[key]
-        label = "(a) proposed" if p.method == "proposed" else ("(b) conventional" if p.method == "conventional" else p.method)
-        panels.append(fig.PCAPanel(f"{label} {p.model} (seed {p.seed})", p.pca, p.speed_labels, p.lane_labels, p.mask))
+        panels.append(fig.PCAPanel(f"({chr(ord('a') + index)}) {p.method} {p.model} (seed {p.seed})",
+                                   p.pca, p.speed_labels, p.lane_labels, p.mask))
     return panels
 
 
