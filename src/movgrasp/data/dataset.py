@@ -37,7 +37,7 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 
 from movgrasp.data.augmentation import MIN_STEPS, AugmentConfig, DatasetSpec, augmentation_grid, check_spec
-from movgrasp.data.episode import JOINT_DIM, Episode, list_episodes, member_header, read_episode
+from movgrasp.data.episode import JOINT_DIM, Episode, list_episodes, load_arrays_and_meta, member_header, read_episode
 from movgrasp.errors import ConfigError, DataFormatError, UpstreamMissingError
 from movgrasp.io import atomic_path, write_json
 
@@ -280,18 +280,7 @@ def load_dataset(path: str | Path) -> SequenceDataset:
                 member_header(archive, f"{key}.npy", where)
     except (zipfile.BadZipFile, OSError) as exc:
         raise DataFormatError(f"{where}: not an .npz archive ({exc})") from None
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {key: data[key] for key in KEYS}
-    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
-        raise DataFormatError(f"{where}: unreadable npz ({' '.join(str(exc).split())})") from None
-    meta_raw = arrays.pop("meta")
-    if meta_raw.dtype.kind != "U" or meta_raw.ndim != 0:
-        raise DataFormatError(f"{where}: key 'meta' must be a 0-d JSON string, got {meta_raw.dtype} {meta_raw.shape}")
-    try:
-        meta = json.loads(str(meta_raw))
-    except json.JSONDecodeError as exc:
-        raise DataFormatError(f"{where}: key 'meta' is not valid JSON ({exc})") from None
+    arrays, meta = load_arrays_and_meta(path, tuple(KEYS), where)
     return SequenceDataset(meta=meta, **arrays).validate(where)
 
 

@@ -177,9 +177,19 @@ def read_episode(path: str | Path, image_shape: tuple[int, int, int] = IMAGE_SHA
                 raise DataFormatError(f"{where}: key '{key}' holds Python objects (pickle); refused")
             if key != "meta" and len(shape) >= 1 and shape[0] > MAX_STEPS:
                 raise DataFormatError(f"{where}: key '{key}' has {shape[0]} steps; at most {MAX_STEPS} are accepted")
+    arrays, meta = load_arrays_and_meta(path, _KEYS, where)
+    episode = Episode(meta=meta, **arrays)
+    return episode.validate(where, image_shape=image_shape)
+
+
+def load_arrays_and_meta(path: Path, keys: tuple[str, ...], where: str) -> tuple[dict[str, np.ndarray], dict]:
+    """Load ``keys`` of an npz without pickles; parse its 0-d JSON ``meta``; name file and key in errors.
+
+    Callers check the member headers first (:func:`member_header`), so nothing absurd is allocated.
+    """
     try:
         with np.load(path, allow_pickle=False) as data:
-            arrays = {key: data[key] for key in _KEYS}
+            arrays = {key: data[key] for key in keys}
     except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
         raise DataFormatError(f"{where}: unreadable npz ({' '.join(str(exc).split())})") from None
     meta_raw = arrays.pop("meta")
@@ -189,8 +199,7 @@ def read_episode(path: str | Path, image_shape: tuple[int, int, int] = IMAGE_SHA
         meta = json.loads(str(meta_raw))
     except json.JSONDecodeError as exc:
         raise DataFormatError(f"{where}: key 'meta' is not valid JSON ({exc})") from None
-    episode = Episode(meta=meta, **arrays)
-    return episode.validate(where, image_shape=image_shape)
+    return arrays, meta
 
 
 def list_episodes(folder: str | Path) -> list[Path]:
