@@ -37,7 +37,7 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 
 from movgrasp.data.augmentation import MIN_STEPS, AugmentConfig, DatasetSpec, augmentation_grid, check_spec
-from movgrasp.data.episode import JOINT_DIM, Episode, list_episodes, load_arrays_and_meta, member_header, read_episode
+from movgrasp.data.episode import JOINT_DIM, Episode, check_dtypes, list_episodes, load_arrays_and_meta, member_header, read_episode
 from movgrasp.errors import ConfigError, DataFormatError, UpstreamMissingError
 from movgrasp.io import atomic_path, write_json
 
@@ -138,12 +138,7 @@ class SequenceDataset:
 
     def validate(self, where: str = "dataset") -> "SequenceDataset":
         """Check every documented invariant; raise :class:`DataFormatError` naming ``where`` and the key."""
-        for key, dtype in _DTYPES.items():
-            value = getattr(self, key)
-            if not isinstance(value, np.ndarray):
-                raise DataFormatError(f"{where}: key '{key}' must be a numpy array, got {type(value).__name__}")
-            if value.dtype != dtype:
-                raise DataFormatError(f"{where}: key '{key}' has dtype {value.dtype}, expected {dtype}")
+        check_dtypes(self, _DTYPES, where)
         if self.frames.ndim != 4 or self.frames.shape[0] < 1 or self.frames.shape[3] != 3:
             raise DataFormatError(f"{where}: key 'frames' has shape {self.frames.shape}, expected [F >= 1, H, W, 3]")
         if self.frame_index.ndim != 2:

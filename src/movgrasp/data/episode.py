@@ -47,6 +47,16 @@ _DTYPES = {
 }
 
 
+def check_dtypes(record: Any, dtypes: dict[str, np.dtype], where: str) -> None:
+    """Each ``record.<key>`` must be a numpy array of ``dtypes[key]``; errors name ``where`` and the key."""
+    for key, dtype in dtypes.items():
+        value = getattr(record, key)
+        if not isinstance(value, np.ndarray):
+            raise DataFormatError(f"{where}: key '{key}' must be a numpy array, got {type(value).__name__}")
+        if value.dtype != dtype:
+            raise DataFormatError(f"{where}: key '{key}' has dtype {value.dtype}, expected {dtype}")
+
+
 @dataclass
 class Episode:
     """One teaching demonstration (or one recorded closed-loop trial)."""
@@ -63,12 +73,7 @@ class Episode:
 
     def validate(self, where: str = "episode", image_shape: tuple[int, int, int] = IMAGE_SHAPE) -> "Episode":
         """Check dtypes, shapes, lengths and finiteness; raise :class:`DataFormatError`."""
-        for key, dtype in _DTYPES.items():
-            value = getattr(self, key)
-            if not isinstance(value, np.ndarray):
-                raise DataFormatError(f"{where}: key '{key}' must be a numpy array, got {type(value).__name__}")
-            if value.dtype != dtype:
-                raise DataFormatError(f"{where}: key '{key}' has dtype {value.dtype}, expected {dtype}")
+        check_dtypes(self, _DTYPES, where)
         t = self.images.shape[0] if self.images.ndim else 0
         expected = {
             "images": (t, *image_shape),

@@ -31,7 +31,7 @@ import numpy as np
 from movgrasp.data.episode import Episode, write_episode
 from movgrasp.errors import ConfigError, HardwareError
 from movgrasp.robot.dynamixel.bus import BusConfig, DynamixelBus
-from movgrasp.robot.dynamixel.calibration import JOINT_NAMES, Calibration, load_calibration
+from movgrasp.robot.dynamixel.calibration import JOINT_NAMES, CalibratedArm, Calibration
 from movgrasp.robot.dynamixel.follower import deferred_sigint
 from movgrasp.robot.dynamixel.tables import TorqueEnable
 from movgrasp.robot.hardware_env import LoopTimer, move_to
@@ -64,7 +64,7 @@ class LeaderConfig:
             raise ConfigError(f"{self.bus.name}.ids must list {len(JOINT_NAMES)} servos, got {list(self.bus.ids)}")
 
 
-class DynamixelLeader:
+class DynamixelLeader(CalibratedArm):
     """The hand-moved arm: torque off, one Sync Read per step, joints in the twin's units."""
 
     joint_names = JOINT_NAMES
@@ -74,11 +74,6 @@ class DynamixelLeader:
         self.bus = bus if bus is not None else DynamixelBus(config.bus)
         self._calibration: Calibration | None = None
 
-    @property
-    def calibration(self) -> Calibration:
-        if self._calibration is None:
-            self._calibration = load_calibration(self.config.calibration, expected_ids=self.config.bus.ids)
-        return self._calibration
 
     @property
     def is_connected(self) -> bool:

@@ -286,3 +286,15 @@ def calibrate_arm(
         print_fn(f"  {j.name:8s} ID {j.id:3d}  zero {j.zero_ticks:7.1f} ticks  dir {j.direction:+d}  "
                  f"limits [{j.min:+.3f}, {j.max:+.3f}] {j.unit}")
     return calibration
+
+
+class CalibratedArm:
+    """Mixin: an arm whose ``config`` names a calibration file and a bus; loaded once, on first use."""
+
+    _calibration: "Calibration | None" = None
+
+    @property
+    def calibration(self) -> "Calibration":
+        if self._calibration is None:
+            self._calibration = load_calibration(self.config.calibration, expected_ids=self.config.bus.ids)
+        return self._calibration

@@ -38,7 +38,7 @@ import numpy as np
 from movgrasp.errors import ConfigError, HardwareError
 from movgrasp.robot.base import Robot
 from movgrasp.robot.dynamixel.bus import BusConfig, DynamixelBus
-from movgrasp.robot.dynamixel.calibration import JOINT_NAMES, Calibration, load_calibration
+from movgrasp.robot.dynamixel.calibration import JOINT_NAMES, CalibratedArm, Calibration
 from movgrasp.robot.dynamixel.tables import (
     CURRENT_UNIT_MA,
     DriveMode,
@@ -115,7 +115,7 @@ def deferred_sigint():
             signal.raise_signal(signal.SIGINT)
 
 
-class DynamixelFollower(Robot):
+class DynamixelFollower(CalibratedArm, Robot):
     """A :class:`movgrasp.robot.base.Robot` on real servos.
 
     Known while disconnected (from the calibration file, no port opened):
@@ -150,11 +150,6 @@ class DynamixelFollower(Robot):
     def dry_run(self) -> bool:
         return self.config.dry_run
 
-    @property
-    def calibration(self) -> Calibration:
-        if self._calibration is None:
-            self._calibration = load_calibration(self.config.calibration, expected_ids=self.config.bus.ids)
-        return self._calibration
 
     @property
     def joint_low(self) -> np.ndarray:
