@@ -60,7 +60,6 @@ def test_two_clean_runs_give_identical_bytes(two_runs):
         assert x["movgrasp"]["epoch"] == y["movgrasp"]["epoch"]
 
 
-@pytest.mark.xfail(strict=True, reason="torch.save names the zip's root folder after the temporary file of the atomic write, which is random")
 def test_checkpoint_files_do_not_depend_on_the_repository_location(two_runs):
     a, b = (_out_hashes(r) for r in two_runs)
     differ = sorted(p for p in a if p.startswith(("models/", "results/")) and a[p] != b[p])

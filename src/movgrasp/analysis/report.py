@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from movgrasp.analysis import figures as fig
+from movgrasp.analysis.ablations import ablations_markdown, build_ablations, configuration_of, job_overrides
 from movgrasp.analysis.pca import PCAResult, ProbeConfig, StateSummary, pca_states, summarise_states
 from movgrasp.analysis.tables import (
     PAPER_ROWS,
@@ -51,7 +52,7 @@ OUTPUTS: tuple[str, ...] = (
     "figures/pca_lstm.png", "figures/pca_ffn.png", "figures/probe_accuracy.png",
     "figures/success_heatmap.png", "figures/training_curves.png", "figures/filmstrip_100rpm.png",
 )
-SWEEP_OUTPUTS: tuple[str, ...] = ("tables/sweep_summary.csv", "tables/sweep_summary.md")
+SWEEP_OUTPUTS: tuple[str, ...] = ("tables/sweep_summary.csv", "tables/sweep_summary.md", "tables/ablations.csv", "tables/ablations.md")
 
 
 @dataclass
@@ -472,26 +473,12 @@ def _reading_states(states: pd.DataFrame, cfg: ReportConfig) -> list[str]:
 
 
 def _sweep_summary(trials: pd.DataFrame, cfg: ReportConfig) -> pd.DataFrame:
-    import yaml
-
     root = Path(cfg.sweep_dir)
     rows = []
     for source, group in trials.groupby("source", sort=True):
-        job = Path(source).parent
-        # The Hydra job folder is the nearest folder above the trials file holding .hydra/.
-        for folder in [job, *job.parents]:
-            if (folder / ".hydra" / "overrides.yaml").is_file() or folder == root or root not in folder.parents:
-                break
-        overrides_file = folder / ".hydra" / "overrides.yaml"
-        overrides = ""
-        if overrides_file.is_file():
-            job = folder
-            try:
-                loaded = yaml.safe_load(overrides_file.read_text(encoding="utf-8")) or []
-                overrides = " ".join(str(o) for o in loaded)
-            except yaml.YAMLError:
-                overrides = "(unreadable overrides.yaml)"
-        row = {"job": str(job.relative_to(root)) if job != root else ".", "trials_file": str(Path(source).relative_to(root)),
+        job, loaded = job_overrides(source, root)
+        overrides = " ".join(loaded)
+        row = {"job": str(job.relative_to(root)) if job != root and root in job.parents else ".", "trials_file": str(Path(source).relative_to(root)),
                "overrides": overrides,
                "policies": " ".join(sorted({f"{m}-{mo}-s{s}" for m, mo, s in zip(group["method"], group["model"], group["seed"])})),
                "trials": len(group), "success_rate": float(group["success"].mean())}
@@ -609,6 +596,10 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
         summary = _sweep_summary(trials, cfg)
         write_csv(out("tables/sweep_summary.csv"), summary)
         write_text(out("tables/sweep_summary.md"), _sweep_markdown(summary))
+        configurations = {source: configuration_of(job_overrides(source, cfg.sweep_dir)[1]) for source in trials["source"].unique()}
+        ablations = build_ablations(trials.assign(configuration=trials["source"].map(configurations)), tc.table1_task, tc.confidence)
+        write_csv(out("tables/ablations.csv"), ablations)
+        write_text(out("tables/ablations.md"), ablations_markdown(ablations, tc.confidence))
 
     grids = {f"{m}-{mo}": g for (m, mo), g in
              sorted(success_grid(table_trials, tc, cfg.lanes).items(),
@@ -689,7 +680,8 @@ def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, no
     if notes:
         parts += ["", "Notes:", ""] + [f"- {n}" for n in notes]
     if cfg.sweep_dir:
-        parts += ["", "## Sweep", "", "See [tables/sweep_summary.md](tables/sweep_summary.md)."]
+        parts += ["", "## Sweep", "", "See [tables/sweep_summary.md](tables/sweep_summary.md) and, per configuration over its "
+                  "seeds, [tables/ablations.md](tables/ablations.md)."]
     parts += ["", "## Table I — moving-object grasping (paper V-A)", "", table1_markdown(table, tc),
               "Also as [CSV](tables/table1.csv) and [LaTeX](tables/table1.tex).", "",
               "![Success rate per lane and condition](figures/success_heatmap.png)", "",

@@ -477,6 +477,9 @@ def _rebase_paths(value: Any, convert) -> Any:
 class AtomicCheckpointIO(TorchCheckpointIO):
     """Checkpoints written to a temporary file and renamed (never a half-written ``last.ckpt``).
 
+    The same run writes the same bytes: the file is saved through a file object, so the
+    zip archive's root folder does not take the temporary file's random name.
+
     Lightning's checkpoint callbacks store absolute paths (``dirpath``, ``best_model_path``,
     ``best_k_models``). They are saved relative to the checkpoint's folder and made
     absolute again on load, so the same run gives the same bytes in any clone.
@@ -493,8 +496,8 @@ class AtomicCheckpointIO(TorchCheckpointIO):
         checkpoint = dict(checkpoint)
         if "callbacks" in checkpoint:
             checkpoint["callbacks"] = _rebase_paths(checkpoint["callbacks"], relative)
-        with atomic_path(path) as tmp:
-            torch.save(checkpoint, tmp)
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            torch.save(checkpoint, fh)  # to a file object: the zip's root is "archive", not the temporary file's random name
 
     def load_checkpoint(self, path, map_location=None, weights_only=None) -> dict[str, Any]:
         checkpoint = torch.load(path, map_location=map_location or "cpu", weights_only=True)
