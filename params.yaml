@@ -176,6 +176,7 @@ teach:
   manual_limit: null
   max_retries: 60
   seed: 0
+  source: sim
 augment:
   proposed:
     source: slow

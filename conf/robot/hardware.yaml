@@ -36,8 +36,8 @@ camera:                 # movgrasp.robot.camera.CameraConfig
   background: null      # newest-frame reader thread; null = on for live sources, off for files
   loop_file: false      # a video file restarts at its end
 
-env:                    # movgrasp.robot.hardware_env.HardwareEnvConfig (evaluate backend=hardware)
-  max_steps: 140        # 14 s trials, as the twin
+env:                    # movgrasp.robot.hardware_env.HardwareEnvConfig (evaluate robot=hardware)
+  max_steps: 140        # 14 s trials, as the twin (the evaluate stage uses each task's episode_steps)
   watchdog_s: 0.1       # an action later than this after its observation is not sent: hold
   home: [0.0, -1.05, 0.35, 0.70, 0.017]   # twin's home keyframe (ROBOTIS init, gripper open)
   home_tolerance: 0.03  # reset waits until every joint is this close to home
@@ -51,12 +51,15 @@ calibrate:              # movgrasp.robot.dynamixel.calibration.CalibrateConfig
   min_sweep_rad: 0.2          # a joint swept less than this is reported
   sample_period_s: 0.02
 
-record:                 # movgrasp.teleop.leader_follower.RecordConfig (teach source=hardware)
+record:                 # movgrasp.teleop.leader_follower.RecordConfig (teach.source=hardware)
+  # The teach stage takes the sets, folders, lanes, belt conditions and object from teach
+  # (out_dir, lanes, condition(s), object, file_pattern, start_index: record_episodes only).
   out_dir: data/raw/hardware
   episode_steps: 140    # 14 s at 10 Hz; augment needs all sources of one length
   watchdog_s: 0.1
   lanes: [A, C, E]      # one episode per entry (the taught lanes)
   condition: fixed-50   # the belt condition the operator runs (slowest speed, paper)
+  conditions: []        # one condition per lanes entry; empty = condition for all
   object: red_cylinder
   operator: leader-follower
   sync_tolerance: 0.05  # follower brought within this of the leader before recording

@@ -10,3 +10,4 @@ manual_delays: [0, 10, 20]         # release delays (steps), the augmentation's 
 manual_limit: null                 # keep only the first N manual demos (small configs); null = all 27
 max_retries: 60                    # failed attempts are retaught; at 100 rpm, lane E the manual operator succeeds ~10-25 %
 seed: ${seed}                      # teaching seeds count up from here (evaluation seeds start at 100000)
+source: sim                        # sim: scripted operator in the twin; hardware: leader-follower teaching (robot=hardware)

@@ -10,10 +10,18 @@ with ``trials.csv``, ``metrics.json``, ``videos/`` and ``rollouts/``::
         method=proposed model=lstm seed=0
 
 An interrupted run continues where it stopped when started again (same config).
+
+``robot=hardware`` (``robot.backend: hardware``) runs the same trials on the real arm
+(:class:`movgrasp.robot.hardware_env.HardwareGraspEnv`): one trial at a time in this
+process, the operator setting up and judging each trial at the terminal; rows have
+``backend`` = ``hardware``. Write them beside the twin's results::
+
+    python -m movgrasp.evaluate robot=hardware paths.results=results/hardware method=proposed model=lstm seed=0
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -25,6 +33,7 @@ from omegaconf import DictConfig, OmegaConf
 from movgrasp.stage import output_root, run_stage
 
 CHECKPOINTS = ("best", "last")
+BACKENDS = ("sim", "hardware")
 
 
 def _name(value: Any, key: str) -> str:
@@ -35,8 +44,12 @@ def _name(value: Any, key: str) -> str:
     return value
 
 
-def evaluate_from_config(cfg: DictConfig) -> dict[str, Any]:
-    """Parse the composed config into dataclasses and call :func:`evaluate_policy`."""
+def evaluate_from_config(cfg: DictConfig, operator: Any = None) -> dict[str, Any]:
+    """Parse the composed config into dataclasses and call :func:`evaluate_policy`.
+
+    ``operator`` replaces the terminal operator of the hardware backend
+    (a :class:`movgrasp.robot.hardware_env.TrialOperator`).
+    """
     from tqdm import tqdm
 
     from movgrasp.errors import ConfigError
@@ -61,6 +74,16 @@ def evaluate_from_config(cfg: DictConfig) -> dict[str, Any]:
         if not isinstance(paths.get(key), str):
             raise ConfigError(f"paths.{key}: missing (a folder path)")
     run = RunInfo(method=method, model=model, seed=seed)
+    backend = (c.get("robot") or {}).get("backend", "sim")
+    if backend not in BACKENDS:
+        raise ConfigError(f"robot.backend: {backend!r} (allowed: {', '.join(BACKENDS)})")
+    hooks: dict[str, Any] = {}
+    guard: Any = contextlib.nullcontext()
+    if backend == "hardware":
+        from movgrasp.robot.dynamixel.follower import sigterm_exits
+
+        eval_cfg, run, hooks = _hardware_backend(c["robot"], eval_cfg, run, operator)
+        guard = sigterm_exits()  # SIGTERM unwinds like Ctrl-C: torque off, then exit 143
     checkpoint = Path(paths["models"]) / run.name / f"{which}.ckpt"
     out_dir = Path(output_root(paths["results"])) / run.name
     total = len(build_trials(eval_cfg.grid))
@@ -74,7 +97,8 @@ def evaluate_from_config(cfg: DictConfig) -> dict[str, Any]:
         bars[0].update(n)
 
     try:
-        result = evaluate_policy(checkpoint, out_dir, eval_cfg, world, run, progress=progress)
+        with guard:
+            result = evaluate_policy(checkpoint, out_dir, eval_cfg, world, run, progress=progress, **hooks)
     finally:
         for bar in bars:
             bar.close()
@@ -86,6 +110,24 @@ def evaluate_from_config(cfg: DictConfig) -> dict[str, Any]:
         file=sys.stderr,
     )
     return result.metrics
+
+
+def _hardware_backend(robot: dict, eval_cfg: Any, run: Any, operator: Any) -> tuple[Any, Any, dict[str, Any]]:
+    """``robot.backend=hardware``: the real arm's env and reset options, one trial at a time."""
+    import dataclasses
+
+    from movgrasp.robot.hardware_env import HardwareEnvFactory, hardware_config_from_dict
+    from movgrasp.rollout.evaluate import hardware_arm_facts, hardware_reset_options
+    from movgrasp.rollout.vector import VectorConfig
+
+    hardware = hardware_config_from_dict(robot)
+    one_at_a_time = VectorConfig(workers=0, batch_size=1, torch_threads=eval_cfg.vector.torch_threads)
+    hooks = {
+        "env_factory": HardwareEnvFactory(hardware, operator),
+        "reset_options": hardware_reset_options,
+        "arm_facts": hardware_arm_facts,
+    }
+    return dataclasses.replace(eval_cfg, vector=one_at_a_time), dataclasses.replace(run, backend="hardware"), hooks
 
 
 @hydra.main(version_base="1.3", config_path="../../conf", config_name="config")

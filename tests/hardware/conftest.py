@@ -43,6 +43,22 @@ def wait_until(predicate, timeout=3.0):
     return predicate()
 
 
+class ScriptedKeys:
+    """Keyboard stand-in: answers to ``wait`` in order; ``poll`` moves the leader each step."""
+
+    def __init__(self, answers, on_poll=None):
+        self.answers = list(answers)
+        self.on_poll = on_poll
+        self.prompts = []
+
+    def wait(self, prompt):
+        self.prompts.append(prompt)
+        return self.answers.pop(0)
+
+    def poll(self):
+        return self.on_poll() if self.on_poll else None
+
+
 def torque_is_off(emu) -> bool:
     return all(emu.get(i, "torque_enable") == 0 for i in emu.tables)
 

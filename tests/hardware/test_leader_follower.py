@@ -10,28 +10,12 @@ import time
 import numpy as np
 import pytest
 
-from conftest import FOLLOWER_IDS, LEADER_IDS, RAD, torque_is_off, wait_until
+from conftest import FOLLOWER_IDS, LEADER_IDS, RAD, ScriptedKeys, torque_is_off, wait_until
 from movgrasp.data.episode import read_episode
 from movgrasp.robot.camera import Camera, CameraConfig
 from movgrasp.robot.dynamixel.bus import BusConfig
 from movgrasp.robot.dynamixel.follower import DynamixelFollower, FollowerConfig
 from movgrasp.teleop.leader_follower import DynamixelLeader, LeaderConfig, RecordConfig, record_episodes
-
-
-class ScriptedKeys:
-    """Keyboard stand-in: answers to ``wait`` in order; ``poll`` moves the leader each step."""
-
-    def __init__(self, answers, on_poll=None):
-        self.answers = list(answers)
-        self.on_poll = on_poll
-        self.prompts = []
-
-    def wait(self, prompt):
-        self.prompts.append(prompt)
-        return self.answers.pop(0)
-
-    def poll(self):
-        return self.on_poll() if self.on_poll else None
 
 
 def make_pair(emulated_bus, calibration_files, video_file, period=0.02):
@@ -116,11 +100,25 @@ def test_stop_key_and_overrun_watchdog(emulated_bus, calibration_files, video_fi
     assert ep.meta["overruns"] >= 1
 
 
-def test_sigint_during_recording_turns_torque_off(emulated_bus, calibration_files, video_file, tmp_path, ctrl_c):
+@pytest.mark.parametrize("sig, raised", [(signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, SystemExit)],
+                         ids=["SIGINT", "SIGTERM"])
+def test_signal_during_recording_turns_torque_off(emulated_bus, calibration_files, video_file, tmp_path, ctrl_c,
+                                                  sig, raised):
     leader_emu, follower_emu, leader, follower = make_pair(emulated_bus, calibration_files, video_file)
-    threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+    timers = []
+    before = signal.getsignal(signal.SIGTERM)
+
+    def signal_soon():                              # armed from inside the recording loop
+        if not timers:
+            timers.append(threading.Timer(0.2, lambda: os.kill(os.getpid(), sig)))
+            timers[0].start()
+        return None
+
     config = RecordConfig(out_dir=str(tmp_path), episode_steps=1000, period_s=0.02, lanes=("A",))
-    with pytest.raises(KeyboardInterrupt):
-        record_episodes(leader, follower, config, keys=ScriptedKeys([""]), print_fn=lambda s: None)
+    with pytest.raises(raised) as exc:
+        record_episodes(leader, follower, config, keys=ScriptedKeys([""], on_poll=signal_soon), print_fn=lambda s: None)
+    if sig == signal.SIGTERM:
+        assert exc.value.code == 128 + signal.SIGTERM
+        assert signal.getsignal(signal.SIGTERM) == before   # the handler is there only while recording
     assert wait_until(lambda: torque_is_off(follower_emu))
     assert not list(tmp_path.glob("*.npz"))       # an interrupted episode is not written

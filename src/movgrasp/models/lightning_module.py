@@ -630,11 +630,15 @@ def train_model(
     metrics = {
         "train_loss": module.dataset_loss(train_ds),
         "val_loss": module.dataset_loss(val_ds),
-        "epochs": int(trainer.current_epoch),
+        # After ddp_spawn this process's trainer has no loop state: count from what rank 0 wrote.
+        "epochs": load_checkpoint(last).epoch + 1,
     }
     best = Path(checkpoints.best_model_path) if checkpoints.best_model_path else None
     if best is not None and best.is_file():
-        metrics["best_val_loss"] = float(checkpoints.best_model_score)
+        score = checkpoints.best_model_score
+        if score is None:  # ddp_spawn sends back best_model_path only: the score is in the file's callback state
+            score = torch.load(best, map_location="cpu", weights_only=True)["callbacks"][checkpoints.state_key]["best_model_score"]
+        metrics["best_val_loss"] = float(score)
         metrics["best_epoch"] = load_checkpoint(best).epoch
     for key, value in metrics.items():
         if isinstance(value, float) and not math.isfinite(value):

@@ -105,9 +105,11 @@ class KeyboardOperator:
         self.input_fn = input_fn
 
     def prepare(self, trial: dict[str, Any]) -> None:
+        event = trial.get("event")
         self.input_fn(
             f"Trial {trial.get('trial', '?')}: lane {trial.get('lane', '?')}, belt {trial.get('profile', '?')}, "
-            f"object {trial.get('object', '?')} -- set the belt, place the object, press Enter to start "
+            f"object {trial.get('object', '?')}{f', event {event}' if event not in (None, 'none') else ''} "
+            "-- set the belt, place the object, press Enter to start "
         )
 
     def judge(self, trial: dict[str, Any]) -> tuple[bool, str]:
@@ -183,6 +185,11 @@ def move_to(robot, target, tolerance: float, timeout_s: float, timer: LoopTimer)
 
 def _nominal_rpm(profile) -> float:
     """Belt speed the operator was asked to set, when the profile names one (else NaN)."""
+    if isinstance(profile, str) and profile.startswith("fixed-"):   # a grid condition, e.g. fixed-50
+        try:
+            return float(profile[len("fixed-"):])
+        except ValueError:
+            return float("nan")
     for key in ("rpm", "belt_rpm", "start_rpm"):
         value = profile.get(key) if isinstance(profile, dict) else getattr(profile, key, None)
         if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -233,8 +240,9 @@ class HardwareGraspEnv(_EnvBase):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         options = dict(options or {})
         self._trial = {
-            "trial": self.trials, "seed": seed, "lane": options.get("lane"),
+            "trial": options.get("trial", self.trials), "seed": seed, "lane": options.get("lane"),
             "profile": options.get("profile"), "object": options.get("object"), "event": options.get("event"),
+            "task": options.get("task"),
         }
         self.trials += 1
         if not self.robot.is_connected:
@@ -362,9 +370,30 @@ def hardware_config_from_dict(raw: dict) -> HardwareConfig:
 
 
 def make_hardware_env(config: HardwareConfig, operator: TrialOperator | None = None) -> HardwareGraspEnv:
-    """The env of ``evaluate backend=hardware``: follower + camera from ``config``."""
-    from movgrasp.robot.camera import Camera
-    from movgrasp.robot.dynamixel.follower import DynamixelFollower
+    """One env over the follower + camera of ``config``, for ``env.max_steps``-step trials."""
+    return HardwareEnvFactory(config, operator)(config.env.max_steps)
 
-    robot = DynamixelFollower(config.follower, camera=Camera(config.camera))
-    return HardwareGraspEnv(robot, config.env, operator)
+
+class HardwareEnvFactory:
+    """The ``env_factory`` of ``evaluate`` with ``robot.backend=hardware``.
+
+    Every env it makes (one per episode length, ``factory(episode_steps)``) drives the
+    same follower and camera, built once from ``config``: one serial port, one device.
+    Each runs ``episode_steps`` steps per trial (the trial grid's length, in place of
+    ``env.max_steps``) and asks ``operator`` (default: the terminal) to set up and judge
+    each trial. It is not picklable: evaluation on hardware runs in this process.
+    """
+
+    def __init__(self, config: HardwareConfig, operator: TrialOperator | None = None, robot=None) -> None:
+        from movgrasp.robot.camera import Camera
+        from movgrasp.robot.dynamixel.follower import DynamixelFollower
+
+        self.config = config
+        self.operator = operator if operator is not None else KeyboardOperator()
+        self.robot = robot if robot is not None else DynamixelFollower(config.follower, camera=Camera(config.camera))
+
+    def __call__(self, episode_steps: int) -> HardwareGraspEnv:
+        import dataclasses
+
+        env_cfg = dataclasses.replace(self.config.env, max_steps=int(episode_steps))
+        return HardwareGraspEnv(self.robot, env_cfg, self.operator)

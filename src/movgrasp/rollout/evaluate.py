@@ -250,6 +250,32 @@ def sim_reset_options(trial: TrialSpec, world: Any, events: "EventConfig") -> di
     return {"lane": trial.lane, "profile": profile, "object": trial.object, "event": event}
 
 
+# --------------------------------------------------------------------------- the real arm
+
+
+def hardware_reset_options(trial: TrialSpec) -> dict[str, Any]:
+    """``env.reset`` options of one trial on the real arm (``robot.backend=hardware``).
+
+    What the operator is asked to set up: lane, belt condition (e.g. ``fixed-50``),
+    object and event; running the belt and the disturbance is theirs. The task and trial
+    index go along for the operator's prompt and judgement.
+    """
+    return {"lane": trial.lane, "profile": trial.condition, "object": trial.object, "event": trial.event,
+            "task": trial.task, "trial": trial.trial}
+
+
+def hardware_arm_facts(env: Any) -> ArmFacts:
+    """The gripper's open and closed ends from the env's (calibrated) action space.
+
+    The operator labels failures on hardware (:func:`summarise_logs`), so the belt
+    direction is only nominal: the twin's, along +x.
+    """
+    from movgrasp.rollout.loop import command_limits
+
+    low, high = command_limits(env)
+    return ArmFacts(gripper_open=float(high[4]), gripper_closed=float(low[4]), belt_direction=(1.0, 0.0, 0.0))
+
+
 class IdealPolicy:
     """The world's ground-truth controller (``movgrasp.teleop.ideal``) behind :class:`PolicyLike`.
 
@@ -313,26 +339,38 @@ def _fmt_time(value: float | None) -> str:
 def summarise_logs(
     logs: list[TrialLog], labels: LabelConfig, arm: ArmFacts, keep_media: bool
 ) -> list[dict[str, Any]]:
-    """Per trial: the trials row, diagnostics, and (first success / failure per task) frames."""
+    """Per trial: the trials row, diagnostics, and (first success / failure per task) frames.
+
+    A trial whose env gave its own failure label (``info["failure"]``: the operator's
+    judgement on hardware, where no object state is known) keeps it; every other trial
+    is labelled from its recorded state (:func:`movgrasp.rollout.labels.label_trial`).
+    """
     out: list[dict[str, Any]] = []
     kept: set[tuple[str, bool]] = set()
     for log in logs:
-        outcome = label_trial(
-            log.info | {"commands": log.commands}, log.success, arm.gripper_open, arm.gripper_closed,
-            arm.belt_direction, labels, log.nan_action,
-        )
-        grasp_time = float(log.info["time"][outcome.grasp_step]) if outcome.success and outcome.grasp_step is not None else None
+        if "failure" in log.info:  # judged by the env: the operator, on hardware
+            success = log.success
+            failure = "" if success else ("nan_action" if log.nan_action else str(log.info["failure"][-1]))
+            grasp_time, offset, distance = None, None, None
+        else:
+            outcome = label_trial(
+                log.info | {"commands": log.commands}, log.success, arm.gripper_open, arm.gripper_closed,
+                arm.belt_direction, labels, log.nan_action,
+            )
+            success, failure = outcome.success, outcome.failure
+            grasp_time = float(log.info["time"][outcome.grasp_step]) if outcome.success and outcome.grasp_step is not None else None
+            offset, distance = outcome.along_belt_offset, outcome.min_distance
         summary = {
-            "success": int(outcome.success),
-            "failure": outcome.failure,
+            "success": int(success),
+            "failure": failure,
             "grasp_time": _fmt_time(grasp_time),
             "episode_time": _fmt_time(log.episode_time),
-            "close_offset_m": outcome.along_belt_offset,
-            "min_distance_m": outcome.min_distance,
+            "close_offset_m": offset,
+            "min_distance_m": distance,
             "returned_home": returned_home(log.joints, labels),
             "steps": log.steps,
         }
-        media_key = (log.meta["task"], outcome.success)
+        media_key = (log.meta["task"], success)
         if keep_media and log.images is not None and media_key not in kept:
             kept.add(media_key)
             summary["images"] = log.images
@@ -640,6 +678,6 @@ def _write_outputs(result: EvalResult, trials: Sequence[TrialSpec], summaries: S
 
 __all__ = [
     "TRIAL_COLUMNS", "ArmFacts", "EvalConfig", "EvalResult", "EventConfig", "IdealPolicy", "MediaConfig", "RunInfo",
-    "compute_metrics", "eval_config_from_mapping", "evaluate_policy", "load_policy", "make_sim_env", "sim_arm_facts",
-    "sim_reset_options", "summarise_logs",
+    "compute_metrics", "eval_config_from_mapping", "evaluate_policy", "hardware_arm_facts", "hardware_reset_options",
+    "load_policy", "make_sim_env", "sim_arm_facts", "sim_reset_options", "summarise_logs",
 ]

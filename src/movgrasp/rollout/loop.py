@@ -41,8 +41,9 @@ INFO_KEYS: dict[str, Any] = {
     "object_on_belt": bool,
     "lane_y": np.float64,
 }
-#: Recorded when the env provides them.
-OPTIONAL_INFO_KEYS: dict[str, Any] = {"released": bool}
+#: Recorded when the env provides them. ``failure``: the env's own failure label (on the
+#: hardware backend the operator's judgement, ``movgrasp.robot.hardware_env``).
+OPTIONAL_INFO_KEYS: dict[str, Any] = {"released": bool, "failure": str}
 
 
 @runtime_checkable

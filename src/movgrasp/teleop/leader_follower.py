@@ -13,6 +13,9 @@ Each episode is written with :func:`movgrasp.data.episode.write_episode` with
 an episode ``s`` + Enter stops it early (it is saved, shorter), otherwise it stops
 after ``episode_steps``. Before each episode the follower is brought to the leader's
 pose at ``max_step`` per step (not recorded).
+
+:func:`teach_on_hardware` is the ``teach`` stage with ``teach.source=hardware``: it
+records the twin's ``slow`` and ``manual`` sets (same folders) this way.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
 
@@ -32,7 +35,7 @@ from movgrasp.data.episode import Episode, write_episode
 from movgrasp.errors import ConfigError, HardwareError
 from movgrasp.robot.dynamixel.bus import BusConfig, DynamixelBus
 from movgrasp.robot.dynamixel.calibration import JOINT_NAMES, CalibratedArm, Calibration
-from movgrasp.robot.dynamixel.follower import deferred_sigint
+from movgrasp.robot.dynamixel.follower import deferred_signals, sigterm_exits
 from movgrasp.robot.dynamixel.tables import TorqueEnable
 from movgrasp.robot.hardware_env import LoopTimer, move_to
 
@@ -157,19 +160,28 @@ class RecordConfig:
     watchdog_s: float = 0.1                 # a command later than this after its observation is not sent
     lanes: tuple[str, ...] = ("A", "C", "E")  # one episode per entry, in order (taught lanes, paper)
     condition: str = "fixed-50"             # belt condition the operator runs (paper: slowest, 50 rpm)
+    conditions: tuple[str, ...] = ()        # one condition per entry of lanes; empty = condition for all
     object: str = "red_cylinder"
     operator: str = "leader-follower"
     sync_tolerance: float = 0.05            # follower within this of the leader before recording starts
     sync_timeout_s: float = 10.0
-    file_pattern: str = "hardware_{index:03d}_lane{lane}.npz"
+    file_pattern: str = "hardware_{index:03d}_lane{lane}.npz"   # fields: index, lane, condition
     start_index: int = 0
 
     def __post_init__(self) -> None:
         self.lanes = tuple(str(v) for v in self.lanes)
+        self.conditions = tuple(str(v) for v in self.conditions)
         if self.episode_steps < 2 or not self.period_s > 0 or not self.watchdog_s > 0:
             raise ConfigError("record.episode_steps must be >= 2, record.period_s and record.watchdog_s > 0")
         if not self.lanes:
             raise ConfigError("record.lanes is empty: list one lane per episode, e.g. [A, C, E]")
+        if self.conditions and len(self.conditions) != len(self.lanes):
+            raise ConfigError(f"record.conditions must be empty or list one condition per lane ({len(self.lanes)}), "
+                              f"got {list(self.conditions)}")
+
+    def condition_of(self, k: int) -> str:
+        """The belt condition of episode ``k`` (0-based, in ``lanes`` order)."""
+        return self.conditions[k] if self.conditions else self.condition
 
 
 def record_episode(leader, follower, config: RecordConfig, keys: KeyInput, timer: LoopTimer,
@@ -211,21 +223,29 @@ def record_episode(leader, follower, config: RecordConfig, keys: KeyInput, timer
 
 def record_episodes(leader, follower, config: RecordConfig, keys: KeyInput | None = None,
                     clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep,
-                    print_fn: Callable[[str], None] = print) -> list[Path]:
+                    print_fn: Callable[[str], None] = print, meta: Mapping[str, Any] | None = None) -> list[Path]:
     """Record one episode per ``config.lanes`` entry; returns the files written.
 
-    Torque goes off on return, on any exception and on Ctrl-C (``finally``).
+    ``meta`` entries are added to every episode's ``meta``. Torque goes off on return,
+    on any exception, on Ctrl-C and on SIGTERM (``finally``; SIGTERM then exits 143).
     """
     keys = keys if keys is not None else TerminalKeys()
     timer = LoopTimer(config.period_s, clock, sleep, name="teleop")
+    with sigterm_exits():
+        return _record_all(leader, follower, config, keys, timer, print_fn, dict(meta or {}))
+
+
+def _record_all(leader, follower, config: RecordConfig, keys: KeyInput, timer: LoopTimer,
+                print_fn: Callable[[str], None], extra: dict) -> list[Path]:
     written: list[Path] = []
     try:
         leader.connect()
         follower.connect()
         for k, lane in enumerate(config.lanes):
             index = config.start_index + k
+            condition = config.condition_of(k)
             answer = keys.wait(
-                f"Episode {index}: lane {lane}, belt {config.condition}, object {config.object}. "
+                f"Episode {index}: lane {lane}, belt {condition}, object {config.object}. "
                 "Enter = start (s + Enter stops early), q = quit"
             )
             if answer.strip().lower() == "q":
@@ -234,7 +254,7 @@ def record_episodes(leader, follower, config: RecordConfig, keys: KeyInput | Non
             meta = {
                 "source": "hardware",
                 "lane": lane,
-                "condition": config.condition,
+                "condition": condition,
                 "object": config.object,
                 "operator": config.operator,
                 "seed": None,
@@ -245,17 +265,73 @@ def record_episodes(leader, follower, config: RecordConfig, keys: KeyInput | Non
                 "follower_calibration": str(follower.config.calibration),
                 "leader_calibration": str(leader.config.calibration),
                 "joint_names": list(JOINT_NAMES),
+                **extra,
             }
             episode = record_episode(leader, follower, config, keys, timer, meta)
             if episode.length < 2:
                 print_fn(f"episode {index}: only {episode.length} step recorded; not written")
                 continue
-            path = Path(config.out_dir) / config.file_pattern.format(index=index, lane=lane)
+            path = Path(config.out_dir) / config.file_pattern.format(index=index, lane=lane, condition=condition)
             write_episode(path, episode)
             written.append(path)
             print_fn(f"episode {index}: {episode.length} steps, {episode.meta['overruns']} overruns -> {path}")
     finally:
-        with deferred_sigint():
+        with deferred_signals():
             follower.disconnect()
             leader.disconnect()
+    return written
+
+
+# ----------------------------------------------------------------------------- teach stage
+#: The key that sets how many demonstrations each set has.
+SET_LENGTH_KEYS = {"slow": "teach.slow_lanes", "manual": "teach.manual_limit"}
+
+
+def teach_on_hardware(teach_cfg, hardware, keys: KeyInput | None = None, root: str | Path = ".",
+                      print_fn: Callable[[str], None] = print) -> dict[str, list[Path]]:
+    """The ``teach`` stage with ``teach.source=hardware``: the twin's two sets, taught on the arm.
+
+    ``teach_cfg`` is a :class:`movgrasp.teleop.record.TeachConfig`, ``hardware`` a
+    :class:`movgrasp.robot.hardware_env.HardwareConfig` (``robot=hardware``). The sets
+    follow the twin's plan (:func:`movgrasp.teleop.record.demo_plan`): ``slow`` is one
+    episode per ``teach.slow_lanes`` entry at ``teach.slow_rpm``, ``manual`` one per
+    planned manual demonstration (its lane and belt speed; the release timing is the
+    operator's own), none when ``teach.manual_limit`` is 0. Each episode is recorded with
+    :func:`record_episodes` and ``robot.record``'s timing into ``<root>/teach.slow_dir`` and
+    ``<root>/teach.manual_dir``, named ``<set>_<index>_<lane>_<condition>.npz``.
+
+    Each folder is replaced whole once every episode of its set is recorded; a set the
+    operator quits (``q``) stops the stage with an error and leaves its folder as it was.
+    """
+    import dataclasses
+
+    from movgrasp.errors import MovgraspError
+    from movgrasp.io import atomic_dir
+    from movgrasp.robot.camera import Camera
+    from movgrasp.robot.dynamixel.follower import DynamixelFollower
+    from movgrasp.teleop.record import demo_plan
+
+    plan = demo_plan(teach_cfg.validate())
+    keys = keys if keys is not None else TerminalKeys()
+    leader = DynamixelLeader(hardware.leader)
+    follower = DynamixelFollower(hardware.follower, camera=Camera(hardware.camera))
+    written: dict[str, list[Path]] = {}
+    for set_name, folder in (("slow", teach_cfg.slow_dir), ("manual", teach_cfg.manual_dir)):
+        specs = plan[set_name]
+        target = Path(root) / folder
+        files: list[Path] = []
+        with atomic_dir(target) as tmp:
+            if specs:
+                config = dataclasses.replace(
+                    hardware.record, out_dir=str(tmp), lanes=tuple(s.lane for s in specs),
+                    conditions=tuple(f"fixed-{s.rpm:g}" for s in specs), object=teach_cfg.object,
+                    file_pattern=f"{set_name}_{{index:02d}}_{{lane}}_{{condition}}.npz", start_index=0,
+                )
+                files = record_episodes(leader, follower, config, keys, print_fn=print_fn, meta={"set": set_name})
+                if len(files) != len(specs):
+                    raise MovgraspError(
+                        f"teach: {len(files)} of {len(specs)} {set_name} demonstrations were recorded; {target} "
+                        f"is left as it was (record every episode of the set, or shorten {SET_LENGTH_KEYS[set_name]})"
+                    )
+        written[set_name] = [target / f.name for f in files]
     return written

@@ -30,6 +30,8 @@ from movgrasp.world.objects import OBJECTS
 from movgrasp.world.profiles import BeltProfile
 
 EVALUATION_SEED_BASE = 100000
+#: Where the teach stage's demonstrations come from (``teach.source``).
+TEACH_SOURCES = ("sim", "hardware")
 SET_OFFSETS = {"slow": 0, "manual": 50000}
 FORMAT_VERSION = 1
 
@@ -49,8 +51,11 @@ class TeachConfig:
     manual_limit: int | None = None  # keep only the first N manual demonstrations (small configs)
     max_retries: int = 60
     seed: int = 0
+    source: str = "sim"  # sim: the scripted operator in the twin; hardware: leader-follower on the real arm
 
     def validate(self) -> "TeachConfig":
+        if self.source not in TEACH_SOURCES:
+            raise ConfigError(f"teach.source: {self.source!r} (allowed: {', '.join(TEACH_SOURCES)})")
         for key in ("slow_lanes", "manual_lanes"):
             lanes = getattr(self, key)
             if not lanes or any(lane not in LANE_NAMES for lane in lanes):

@@ -18,8 +18,9 @@ Safety, in the order it acts:
   when a step overran its period).
 * Torque is switched off by :meth:`disconnect`, on any bus or camera error inside
   ``observe``/``send``, when the interpreter exits (``atexit``), and -- through the
-  ``with`` block or the caller's ``finally`` -- on exceptions and Ctrl-C. While torque
-  is being switched off a second Ctrl-C is deferred.
+  ``with`` block or the caller's ``finally`` -- on exceptions, Ctrl-C and (inside
+  :func:`sigterm_exits`) SIGTERM. While torque is being switched off a second Ctrl-C
+  or a SIGTERM is deferred.
 * ``dry_run``: connect, read and clip as usual, but never write a byte to the servos
   (torque stays as it is; ``send`` returns what it would have sent).
 """
@@ -99,20 +100,47 @@ class FollowerConfig:
         return int(round(self.period_s * 1000))
 
 
+#: Signals held back while torque is being switched off.
+DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
 @contextlib.contextmanager
-def deferred_sigint():
-    """Hold back Ctrl-C while the body runs (main thread only), then deliver it."""
+def deferred_signals():
+    """Hold back Ctrl-C and SIGTERM while the body runs (main thread only), then deliver them."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     pending: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
+    previous = {sig: signal.signal(sig, lambda signum, frame: pending.append(signum)) for sig in DEFERRED_SIGNALS}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
-        if pending:
-            signal.raise_signal(signal.SIGINT)
+        for sig, handler in previous.items():
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+        for sig in dict.fromkeys(pending):
+            signal.raise_signal(sig)
+
+
+@contextlib.contextmanager
+def sigterm_exits():
+    """While the body runs (main thread only), SIGTERM raises ``SystemExit(143)``.
+
+    By default SIGTERM ends the process at once, skipping ``finally`` blocks and
+    ``atexit``; raised as an exception it unwinds like Ctrl-C does, so the callers'
+    ``finally`` blocks switch torque off before the process exits with status 143.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum, frame):
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 class DynamixelFollower(CalibratedArm, Robot):
@@ -294,7 +322,7 @@ class DynamixelFollower(CalibratedArm, Robot):
 
     # ------------------------------------------------------------ shutdown
     def _safe_stop(self) -> None:
-        with deferred_sigint():
+        with deferred_signals():
             if not self.dry_run:
                 self.bus.torque_off()
             self._torque_on = False
