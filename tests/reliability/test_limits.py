@@ -78,6 +78,8 @@ def test_huge_dataset_header_is_refused_before_allocating(tmp_path):
 class NaNFirstRow:
     """Holds still; row 0 of each batch returns NaN from step 3 on, the others never do."""
 
+    start = 3  # NaN from this step on
+
     def reset(self, batch_size=1):
         self.t, self.home = 0, None
 
@@ -87,14 +89,20 @@ class NaNFirstRow:
             self.home = joints.copy()
         self.t += 1
         out = self.home.copy()
-        if self.t > 3:
+        if self.t > self.start:
             out.reshape(-1, out.shape[-1])[0] = np.nan
         return out
 
 
-def test_nan_policy_stops_its_trial_labels_it_and_the_grid_goes_on(tmp_path):
+class NaNFromTheStart(NaNFirstRow):
+    start = 0
+
+
+@pytest.mark.parametrize("policy", [NaNFirstRow, NaNFromTheStart], ids=["nan-at-step-3", "nan-at-step-0"])
+def test_nan_policy_stops_its_trial_labels_it_and_the_grid_goes_on(tmp_path, policy):
     """End to end through ``evaluate_policy`` (the loop-level proof is
-    tests/rollout/test_loop.py::test_nan_command_stops_the_trial_unsent)."""
+    tests/rollout/test_loop.py::test_nan_command_stops_the_trial_unsent). A trial that
+    stops before its first step still gets its row (nothing measured is left empty)."""
     from pathlib import Path
 
     from movgrasp.analysis.trials import read_trials
@@ -107,11 +115,12 @@ def test_nan_policy_stops_its_trial_labels_it_and_the_grid_goes_on(tmp_path):
     raw["tasks"]["table1"].update(conditions=["fixed-50"], lanes=["A", "B", "C"], trials=1, episode_steps=12)
     cfg = eval_config_from_mapping(raw)
     evaluate_policy(None, tmp_path / "out", cfg, WorldConfig(), RunInfo("proposed", "scripted", 0),
-                    policy_factory=NaNFirstRow)
+                    policy_factory=policy)
     trials = read_trials(tmp_path / "out" / "trials.csv")
     assert len(trials) == 3  # every trial of the grid has its row
     nan_rows = trials[trials["failure"] == "nan_action"]
     assert len(nan_rows) == 2  # row 0 of each of the two batches
     assert (nan_rows["success"] == 0).all() and (nan_rows["episode_time"] < 1.2).all()
+    assert ((nan_rows["episode_time"] == 0) == (policy is NaNFromTheStart)).all()
     others = trials[trials["failure"] != "nan_action"]
     assert len(others) == 1 and others["episode_time"].iloc[0] == pytest.approx(1.2)

@@ -59,7 +59,7 @@ class TrialOutcome:
     grasp_step: int | None    # first step at which the object was held (between fingers, lifted)
     close_step: int | None    # the closing judged (nearest to the object), if any
     along_belt_offset: float | None   # object minus fingertips along the belt at close_step [m]
-    min_distance: float       # smallest fingertip-object distance over the trial [m]
+    min_distance: float | None  # smallest fingertip-object distance over the trial [m]; None: no step ran
 
 
 def closing_steps(gripper_command: np.ndarray, open_value: float, closed_value: float) -> np.ndarray:
@@ -100,7 +100,7 @@ def label_trial(
     grasp_step = int(np.argmax(held)) if held.any() else None
     n = obj.shape[0]
     distance = np.linalg.norm(obj - ee, axis=1) if n else np.zeros(0)
-    min_distance = float(distance.min()) if n else float("inf")
+    min_distance = float(distance.min()) if n else None
     closes = closing_steps(np.asarray(log["commands"])[:, 4], gripper_open, gripper_closed) if n else np.zeros(0, int)
     close_step = int(closes[np.argmin(distance[closes])]) if closes.size else None
     direction = np.asarray(belt_direction, dtype=np.float64)
@@ -121,7 +121,7 @@ def label_trial(
     tipped = np.asarray(log["object_tipped"], dtype=bool) & np.asarray(log["object_on_belt"], dtype=bool)
     if tipped.any():
         return outcome("knocked")
-    if min_distance > cfg.reach_radius:
+    if min_distance is None or min_distance > cfg.reach_radius:
         return outcome("no_reach")
     if close_step is None:
         return outcome("late")
