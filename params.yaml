@@ -227,6 +227,7 @@ models:
       num_keypoints: 8
       temperature: 0.0001
       feature_dim: 10
+      colour: rgb
     hidden_dim: 50
     mlp_dims:
     - 100
@@ -254,6 +255,7 @@ models:
       num_keypoints: 8
       temperature: 0.0001
       feature_dim: 10
+      colour: rgb
     hidden_dim: 50
     mlp_dims:
     - 100
@@ -281,6 +283,7 @@ models:
       num_keypoints: 8
       temperature: 0.0001
       feature_dim: 10
+      colour: rgb
     hidden_dim: 50
     mlp_dims:
     - 100
@@ -308,6 +311,7 @@ models:
       num_keypoints: 8
       temperature: 0.0001
       feature_dim: 10
+      colour: rgb
     hidden_dim: 50
     mlp_dims:
     - 100

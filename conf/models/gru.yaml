@@ -9,6 +9,7 @@ encoder:
   num_keypoints: 8        # keypoint: attention maps; f_t has 2 x num_keypoints coordinates
   temperature: 0.0001     # keypoint: spatial-softmax temperature (EIPL SARNN default)
   feature_dim: 10         # cnn: size of f_t (EIPL CNNRNN)
+  colour: rgb             # rgb | opponent (each pixel minus its channel mean: colour without brightness)
 hidden_dim: 50          # GRU state size
 mlp_dims: [100]         # ffn/tdnn: hidden layers before pre_output (unused by lstm/gru)
 negative_slope: 0.01    # LeakyReLU slope of the ffn/tdnn layers

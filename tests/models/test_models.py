@@ -110,3 +110,18 @@ def test_trainer_configs_parse():
         cfg = trainer_config_from_mapping(yaml.safe_load((CONF / "trainer" / f"{name}.yaml").read_text()))
         assert cfg.deterministic
     assert trainer_config_from_mapping(yaml.safe_load((CONF / "trainer" / "ddp.yaml").read_text())).strategy == "ddp"
+
+
+def test_opponent_colour_input_ignores_brightness_and_keeps_colour():
+    from movgrasp.models.encoders import ConvStack, EncoderConfig
+
+    cfg = EncoderConfig(channels=[4], strides=[1], colour="opponent")
+    cfg.validate("models.x.encoder")
+    stack = ConvStack(3, cfg)
+    grey_dark, grey_light = torch.full((1, 3, 8, 8), 0.2), torch.full((1, 3, 8, 8), 0.9)
+    assert torch.allclose(stack(grey_dark), stack(grey_light))  # achromatic: the same response
+    red = grey_dark.clone()
+    red[:, 0, 3:5, 3:5] = 1.0
+    assert not torch.allclose(stack(red), stack(grey_dark))
+    with pytest.raises(ConfigError, match=r"models.x.encoder.colour: 'hsv'"):
+        model_config_from_mapping({"encoder": {"colour": "hsv"}}, "models.x")

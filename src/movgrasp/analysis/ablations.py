@@ -98,6 +98,9 @@ def ablations_markdown(table: pd.DataFrame, confidence: float = 0.95) -> str:
         cells = []
         for p, g in GROUPS:
             k = f"{p}_{g}"
+            if math.isnan(r[f"{k}_low"]):
+                cells.append("–")  # no trials in this group
+                continue
             sd = "" if math.isnan(r[f"{k}_sd"]) else f" ± {_pct(r[f'{k}_sd'])}"
             cells.append(f"{_pct(r[f'{k}_mean'])}{sd} [{_pct(r[f'{k}_low'])}–{_pct(r[f'{k}_high'])}]")
         sd = "" if math.isnan(r["total_sd"]) else f" ± {_pct(r['total_sd'])}"

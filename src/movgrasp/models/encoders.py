@@ -27,6 +27,10 @@ from torch import nn
 from movgrasp.errors import ConfigError
 
 ENCODER_KINDS = ("keypoint", "cnn")
+#: ``rgb``: the frame as it is; ``opponent``: each pixel minus its mean over the three
+#: channels (colour without brightness), so grey belt, floor and arm are near zero and a
+#: coloured object stands out.
+COLOUR_INPUTS = ("rgb", "opponent")
 
 
 @dataclass
@@ -44,11 +48,14 @@ class EncoderConfig:
     num_keypoints: int = 8  # keypoint: number of attention maps; f_t has 2 * num_keypoints entries
     temperature: float = 1e-4  # keypoint: softmax temperature (EIPL SARNN default)
     feature_dim: int = 10  # cnn: size of f_t (EIPL CNNRNN uses 10)
+    colour: str = "rgb"  # rgb | opponent: what the first convolution sees (COLOUR_INPUTS)
 
     def validate(self, key: str) -> None:
         """Raise :class:`ConfigError` naming ``key`` (e.g. ``models.lstm.encoder``) on a bad value."""
         if self.kind not in ENCODER_KINDS:
             raise ConfigError(f"{key}.kind: {self.kind!r} is not an encoder kind (allowed: {', '.join(ENCODER_KINDS)})")
+        if self.colour not in COLOUR_INPUTS:
+            raise ConfigError(f"{key}.colour: {self.colour!r} (allowed: {', '.join(COLOUR_INPUTS)})")
         if not self.channels or any(int(c) < 1 for c in self.channels):
             raise ConfigError(f"{key}.channels: {list(self.channels)} must be a non-empty list of positive integers")
         if len(self.strides) != len(self.channels) or any(int(s) < 1 for s in self.strides):
@@ -78,7 +85,7 @@ def conv_output_size(size: int, kernel_size: int, stride: int) -> int:
 
 
 class ConvStack(nn.Module):
-    """Convolutions with LeakyReLU: [F, 3, H, W] -> [F, channels[-1], h, w]."""
+    """Convolutions with LeakyReLU: [F, 3, H, W] -> [F, channels[-1], h, w] (``colour`` applied first)."""
 
     def __init__(self, in_channels: int, cfg: EncoderConfig) -> None:
         super().__init__()
@@ -92,8 +99,11 @@ class ConvStack(nn.Module):
             c_in = int(c_out)
         self.layers = nn.Sequential(*layers)
         self.out_channels = c_in
+        self.opponent = cfg.colour == "opponent"
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
+        if self.opponent:
+            images = images - images.mean(dim=1, keepdim=True)
         # Channels-last input makes the CPU (oneDNN) convolutions of these narrow layers
         # about 40 % faster, forward and backward; a no-op when already in that layout.
         return self.layers(images.contiguous(memory_format=torch.channels_last))

@@ -110,6 +110,9 @@ class ConveyorGraspEnv(gym.Env):
             }
         )
         self._window = max(1, int(round(self.config.success_window_s / self.config.control_dt_s)))
+        # One control step: n_updates x (belt/event update, substeps_per_update physics steps).
+        self._n_updates = self.config.control_substeps // self.config.substeps_per_update
+        self._chunk_dt = self.config.substeps_per_update * self.config.physics_dt_s
         self._reset_state(self.config.default_lane, BeltProfile.from_condition(self.config.default_condition, 0), None, 0.0)
 
     # --- model handling --------------------------------------------------------------
@@ -126,6 +129,9 @@ class ConveyorGraspEnv(gym.Env):
         self._pads = {m.geom("pad_left").id, m.geom("pad_right").id}
         self._obj_body = m.body("object").id
         self._obj_geoms = {i for i in range(m.ngeom) if m.geom_bodyid[i] == self._obj_body}
+        # Views kept for the per-update writes (the model and data outlive them).
+        self._belt_vel = m.geom_surfacevel[self._belt]
+        self._obj_xfrc = self.data.xfrc_applied[self._obj_body]
         self._obj_q = m.jnt_qposadr[m.joint("object").id]
         self._obj_v = m.jnt_dofadr[m.joint("object").id]
         self._hold = m.equality("hold").id
@@ -231,6 +237,8 @@ class ConveyorGraspEnv(gym.Env):
         self._belt_travel = 0.0
         self._steps = 0
         self._history: deque[bool] = deque(maxlen=self._window)
+        self._wobbles = self.object_spec.wobble_m > 0
+        self.belt_rpm = self._belt_speed = math.nan  # the first _set_belt always writes
         self._set_belt(0.0)
         mujoco.mj_forward(m, d)
         self._last_command = self.robot.read_joints()
@@ -240,11 +248,10 @@ class ConveyorGraspEnv(gym.Env):
         sent = self.robot.send(np.asarray(action, dtype=np.float32))
         self._last_command = sent
         m, d, cfg = self.model, self.data, self.config
-        n_updates = cfg.control_substeps // cfg.substeps_per_update
-        chunk_dt = cfg.substeps_per_update * cfg.physics_dt_s
-        for _ in range(n_updates):
-            self._update(chunk_dt)
-            mujoco.mj_step(m, d, nstep=cfg.substeps_per_update)
+        nstep, chunk_dt, update, mj_step = cfg.substeps_per_update, self._chunk_dt, self._update, mujoco.mj_step
+        for _ in range(self._n_updates):
+            update(chunk_dt)
+            mj_step(m, d, nstep=nstep)
         self._steps += 1
         info = self._info()
         ok = bool(info["object_between_fingers"] and info["object_height"] >= cfg.success_height_m)
@@ -269,11 +276,14 @@ class ConveyorGraspEnv(gym.Env):
 
     # --- physics helpers ---------------------------------------------------------------
     def _set_belt(self, t: float) -> None:
-        self.belt_rpm = self.profile.rpm_at(t)
-        self.model.geom_surfacevel[self._belt, 0] = self.config.belt_speed(self.belt_rpm)
+        rpm = self.profile.rpm_at(t)
+        if rpm != self.belt_rpm:
+            self.belt_rpm = rpm
+            self._belt_speed = self.config.belt_speed(rpm)
+        self._belt_vel[0] = self._belt_speed
 
     def _update(self, dt: float) -> None:
-        d, cfg = self.data, self.config
+        d = self.data
         t = d.time
         self._set_belt(t)
         if not self._released and t >= self.release_s:
@@ -282,15 +292,18 @@ class ConveyorGraspEnv(gym.Env):
             if self.event and self.event["kind"] == "roll":
                 self._launch_ball()
         if self._released:
-            self._belt_travel += self.model.geom_surfacevel[self._belt, 0] * dt
-        d.xfrc_applied[self._obj_body] = 0
+            self._belt_travel += self._belt_speed * dt
+        self._obj_xfrc[:] = 0
         ev = self.event
+        if ev is None and not self._wobbles:
+            return
+        cfg = self.config
         if ev is not None and self._released:
             if ev["kind"] == "push" and t >= ev["time_s"]:
                 self._push(cfg.lanes[ev["to_lane"]])
             elif ev["kind"] == "relocate" and t >= ev["time_s"]:
                 self._relocate(t, ev["x_m"])
-        if self.object_spec.wobble_m > 0 and self._released:
+        if self._wobbles and self._released:
             self._wobble(t)
 
     def _contacts(self) -> tuple[bool, bool]:
@@ -298,12 +311,12 @@ class ConveyorGraspEnv(gym.Env):
         d = self.data
         on_belt = touch = False
         if d.ncon:
-            pairs = d.contact.geom[: d.ncon]
-            for g1, g2 in pairs:
-                if g1 in self._obj_geoms or g2 in self._obj_geoms:
-                    other = g2 if g1 in self._obj_geoms else g1
-                    on_belt |= other == self._belt
-                    touch |= other in self._pads
+            mine, belt, pads = self._obj_geoms, self._belt, self._pads
+            for g1, g2 in d.contact.geom[: d.ncon].tolist():  # Python ints: set lookups without numpy scalars
+                if g1 in mine or g2 in mine:
+                    other = g2 if g1 in mine else g1
+                    on_belt |= other == belt
+                    touch |= other in pads
         return on_belt, touch
 
     def _push(self, target_y: float) -> None:
@@ -395,16 +408,14 @@ class ConveyorGraspEnv(gym.Env):
         d, cfg, spec = self.data, self.config, self.object_spec
         pos = d.qpos[self._obj_q : self._obj_q + 3].copy()
         vel = d.qvel[self._obj_v : self._obj_v + 3].copy()
-        ee = d.site_xpos[self._ee].copy()
-        pl, pr = d.site_xpos[self._pad_sites[0]], d.site_xpos[self._pad_sites[1]]
-        gap = float(np.linalg.norm(pl - pr))
+        site_xpos = d.site_xpos
+        ee = site_xpos[self._ee].copy()
+        pads = site_xpos[self._pad_sites[0]] - site_xpos[self._pad_sites[1]]
+        gap = math.sqrt(pads.dot(pads))  # np.linalg.norm's own sum and root
         rot = d.site_xmat[self._ee].reshape(3, 3)
-        local = rot.T @ (d.xipos[self._obj_body] - ee)
-        if spec.shape == "apple":
-            local = rot.T @ (pos - ee)
-        between = bool(
-            abs(local[1]) < gap / 2 and abs(local[0]) < _PAD_HALF[0] + 0.012 and abs(local[2]) < _PAD_HALF[1] + 0.012
-        )
+        centre = pos if spec.shape == "apple" else d.xipos[self._obj_body]
+        lx, ly, lz = (rot.T @ (centre - ee)).tolist()
+        between = abs(ly) < gap / 2 and abs(lx) < _PAD_HALF[0] + 0.012 and abs(lz) < _PAD_HALF[1] + 0.012
         on_belt, _ = self._contacts()
         height = float(pos[2] - spec.rest_height)
         tipped = False

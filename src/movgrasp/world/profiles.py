@@ -11,6 +11,7 @@ the start position of the trial are known (:meth:`BeltProfile.resolved`).
 
 from __future__ import annotations
 
+import bisect
 import math
 import zlib
 from dataclasses import dataclass
@@ -185,7 +186,7 @@ class BeltProfile:
 
     def rpm_at(self, t: float) -> float:
         """Roller speed (rpm) at time ``t`` (s) of a resolved profile."""
-        index = int(np.searchsorted(np.asarray(self.times_s), t, side="right")) - 1
+        index = bisect.bisect_right(self.times_s, t) - 1  # as np.searchsorted(side="right"), without the array
         return float(self.rpms[max(index, 0)])
 
     @property

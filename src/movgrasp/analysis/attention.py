@@ -1,0 +1,125 @@
+"""Does a policy look at the object? Two checks on a demonstration, without the twin.
+
+A policy that grasps a moving object must start its reach from what the camera shows.
+Teacher-forced on a demonstration, a model can instead follow the recorded joints (they
+reveal when the reach began) and time everything else from its own state; closed loop,
+such a model then reaches at the wrong time. Two measurements tell the two apart:
+
+- **keypoint tracking**: for a keypoint encoder, the correlation over the frames in which
+  the object is visible between each keypoint's image x and the object's (the centroid
+  of its red pixels: the taught object is red, as in the paper). A keypoint that follows
+  the object has a correlation near 1; a keypoint stuck on a border or on the arm does not.
+- **object sensitivity**: the policy is run teacher-forced twice over the demonstration,
+  once on the real frames and once with the object's pixels painted the belt's colour.
+  The mean absolute difference of the predicted commands (j1..j4 [rad]) is ~0 for a
+  policy that ignores the object.
+
+    python -m movgrasp.analysis.attention models/proposed-lstm-s0/best.ckpt data/raw/slow/slow_01_C_050rpm_d00.npz
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+#: A pixel is the object's when its red channel exceeds green by this much (uint8 units).
+RED_MARGIN = 60
+#: Frames with fewer object pixels than this do not count for tracking.
+MIN_PIXELS = 8
+
+
+def object_mask(images: np.ndarray, margin: int = RED_MARGIN) -> np.ndarray:
+    """bool [T, H, W]: pixels of the red object in uint8 RGB frames [T, H, W, 3]."""
+    return images[..., 0].astype(np.int16) - images[..., 1].astype(np.int16) > margin
+
+
+def object_x(images: np.ndarray) -> np.ndarray:
+    """float [T]: the object's centroid x in [0, 1] per frame (NaN when it is not visible)."""
+    mask = object_mask(images)
+    counts = mask.sum(axis=(1, 2))
+    cols = np.linspace(0.0, 1.0, images.shape[2])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x = (mask.sum(axis=1) * cols).sum(axis=1) / counts
+    return np.where(counts >= MIN_PIXELS, x, np.nan)
+
+
+def without_object(images: np.ndarray) -> np.ndarray:
+    """The frames with the object's pixels painted the belt's median colour."""
+    mask = object_mask(images)
+    painted = images.copy()
+    belt = np.median(images[0][~mask[0]].reshape(-1, 3), axis=0).astype(np.uint8)
+    painted[mask] = belt
+    return painted
+
+
+@dataclass(frozen=True)
+class AttentionReport:
+    keypoint_correlation: np.ndarray | None  # [K] per keypoint (None for a non-keypoint encoder)
+    object_sensitivity_rad: float            # mean |command(real) - command(no object)| over j1..j4
+
+    @property
+    def tracking_keypoints(self) -> int:
+        """Keypoints whose x follows the object's (correlation > 0.9)."""
+        if self.keypoint_correlation is None:
+            return 0
+        return int(np.sum(np.nan_to_num(self.keypoint_correlation) > 0.9))
+
+
+def _teacher_forced(policy, images: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    policy.reset(1)
+    return np.stack([policy.step(images[t], joints[t]) for t in range(len(images))])
+
+
+def inspect_policy(policy, images: np.ndarray, joints: np.ndarray) -> AttentionReport:
+    """Both measurements for ``policy`` (a :class:`movgrasp.models.Policy`) on one demonstration."""
+    import torch
+
+    correlation = None
+    encoder = getattr(policy.model, "encoder", None)
+    if encoder is not None and hasattr(encoder, "keypoint_maps"):
+        with torch.inference_mode():
+            frames = torch.from_numpy(images).permute(0, 3, 1, 2).float().div(255.0)
+            keypoints = encoder(frames).reshape(len(images), -1, 2)[..., 0].numpy()  # [T, K] image x
+        target = object_x(images)
+        seen = ~np.isnan(target)
+        correlation = np.full(keypoints.shape[1], np.nan)
+        if seen.sum() > 2:
+            for k in range(keypoints.shape[1]):
+                xs = keypoints[seen, k]
+                if xs.std() > 1e-6:
+                    correlation[k] = float(np.corrcoef(xs, target[seen])[0, 1])
+    real = _teacher_forced(policy, images, joints)
+    blind = _teacher_forced(policy, without_object(images), joints)
+    return AttentionReport(correlation, float(np.abs(real - blind)[:, :4].mean()))
+
+
+def main(argv: list[str] | None = None) -> int:
+    from movgrasp.data.episode import read_episode
+    from movgrasp.errors import MovgraspError
+    from movgrasp.models import Policy
+
+    parser = argparse.ArgumentParser(prog="python -m movgrasp.analysis.attention", description=__doc__.split("\n\n")[0])
+    parser.add_argument("checkpoint", type=Path)
+    parser.add_argument("demonstration", type=Path, help="a raw teaching log (.npz)")
+    args = parser.parse_args(argv)
+    try:
+        policy = Policy.from_checkpoint(args.checkpoint)
+        episode = read_episode(args.demonstration)
+        report = inspect_policy(policy, episode.images, episode.joints)
+    except MovgraspError as exc:
+        print(f"movgrasp attention: error: {exc}", file=sys.stderr)
+        return 2
+    if report.keypoint_correlation is not None:
+        corr = " ".join("–" if np.isnan(c) else f"{c:+.2f}" for c in report.keypoint_correlation)
+        print(f"keypoint x vs object x (correlation per keypoint): {corr}")
+        print(f"keypoints tracking the object (> 0.9): {report.tracking_keypoints} of {len(report.keypoint_correlation)}")
+    print(f"object sensitivity: {report.object_sensitivity_rad:.4f} rad mean |Δcommand| when the object is erased")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
