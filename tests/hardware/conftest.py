@@ -44,11 +44,16 @@ def wait_until(predicate, timeout=3.0):
 
 
 class ScriptedKeys:
-    """Keyboard stand-in: answers to ``wait`` in order; ``poll`` moves the leader each step."""
+    """Keyboard stand-in: answers to ``wait`` in order; ``poll`` calls ``on_poll(n)`` each step.
+
+    ``n`` counts polls from 1, so a scripted operator can act at a given step; what
+    ``on_poll`` returns is the key pressed (``None``: none).
+    """
 
     def __init__(self, answers, on_poll=None):
         self.answers = list(answers)
         self.on_poll = on_poll
+        self.polls = 0
         self.prompts = []
 
     def wait(self, prompt):
@@ -56,7 +61,8 @@ class ScriptedKeys:
         return self.answers.pop(0)
 
     def poll(self):
-        return self.on_poll() if self.on_poll else None
+        self.polls += 1
+        return self.on_poll(self.polls) if self.on_poll else None
 
 
 def torque_is_off(emu) -> bool:

@@ -34,11 +34,9 @@ def make_pair(emulated_bus, calibration_files, video_file, period=0.02):
 def test_leader_is_mirrored_and_logged(emulated_bus, calibration_files, video_file, tmp_path):
     leader_emu, follower_emu, leader, follower = make_pair(emulated_bus, calibration_files, video_file)
     leader_emu.set_present(1, 2048 + 200)          # joint1 at +0.307 rad before the episode
-    steps = {"n": 0}
 
-    def move_leader():                              # the operator's hand, one tick per step
-        steps["n"] += 1
-        leader_emu.set_present(2, 2048 - 20 * steps["n"])
+    def move_leader(n):                             # the operator's hand, one tick per step
+        leader_emu.set_present(2, 2048 - 20 * n)
         return None
 
     keys = ScriptedKeys(["", "q"], on_poll=move_leader)
@@ -65,11 +63,9 @@ def test_leader_is_mirrored_and_logged(emulated_bus, calibration_files, video_fi
 
 def test_fast_leader_motion_is_rate_clipped(emulated_bus, calibration_files, video_file, tmp_path):
     leader_emu, follower_emu, leader, follower = make_pair(emulated_bus, calibration_files, video_file)
-    calls = {"n": 0}
 
-    def jump():
-        calls["n"] += 1
-        if calls["n"] == 2:
+    def jump(n):
+        if n == 2:
             leader_emu.set_present(3, 2048 - 1500)   # joint3 (direction -1) jumps to +2.3 rad, past its 1.4 limit
         return None
 
@@ -83,14 +79,12 @@ def test_fast_leader_motion_is_rate_clipped(emulated_bus, calibration_files, vid
 
 def test_stop_key_and_overrun_watchdog(emulated_bus, calibration_files, video_file, tmp_path):
     leader_emu, follower_emu, leader, follower = make_pair(emulated_bus, calibration_files, video_file)
-    polls = {"n": 0}
 
-    def slow_then_stop():
-        polls["n"] += 1
-        if polls["n"] == 2:
+    def slow_then_stop(n):
+        if n == 2:
             leader_emu.set_present(1, 2048 + 100)
             time.sleep(0.06)                         # this step overruns its 20 ms period
-        return "s" if polls["n"] == 4 else None
+        return "s" if n == 4 else None
 
     config = RecordConfig(out_dir=str(tmp_path), episode_steps=50, period_s=0.02, watchdog_s=0.015, lanes=("A",))
     files = record_episodes(leader, follower, config, keys=ScriptedKeys([""], on_poll=slow_then_stop),
@@ -108,8 +102,8 @@ def test_signal_during_recording_turns_torque_off(emulated_bus, calibration_file
     timers = []
     before = signal.getsignal(signal.SIGTERM)
 
-    def signal_soon():                              # armed from inside the recording loop
-        if not timers:
+    def signal_soon(n):                             # armed from inside the recording loop
+        if n == 1:
             timers.append(threading.Timer(0.2, lambda: os.kill(os.getpid(), sig)))
             timers[0].start()
         return None
