@@ -238,6 +238,10 @@ models:
     image_channels: 3
     predict_image: false
     image_scale: 4
+    gripper:
+      mode: continuous
+      close_above: 0.7
+      open_below: 0.3
   gru:
     kind: gru
     encoder:
@@ -266,6 +270,10 @@ models:
     image_channels: 3
     predict_image: false
     image_scale: 4
+    gripper:
+      mode: continuous
+      close_above: 0.7
+      open_below: 0.3
   ffn:
     kind: ffn
     encoder:
@@ -294,6 +302,10 @@ models:
     image_channels: 3
     predict_image: false
     image_scale: 4
+    gripper:
+      mode: continuous
+      close_above: 0.7
+      open_below: 0.3
   tdnn:
     kind: tdnn
     encoder:
@@ -322,6 +334,10 @@ models:
     image_channels: 3
     predict_image: false
     image_scale: 4
+    gripper:
+      mode: continuous
+      close_above: 0.7
+      open_below: 0.3
 train:
   max_epochs: 600
   lr: 0.001
@@ -341,6 +357,14 @@ train:
   val_dataset: test
   num_workers: 0
   num_threads: 1
+  pretrain:
+    steps: 0
+    batch_size: 64
+    lr: 0.001
+    shift_px: 4
+    motion_weight: 20.0
+    motion_threshold: 0.1
+    freeze: false
   resume: true
   checkpoint_every_n_epochs: 10
   per_method:

@@ -19,3 +19,7 @@ image_width: 128
 image_channels: 3
 predict_image: false    # also predict the next frame (EIPL-style image loss); off in the paper
 image_scale: 4          # the predicted next frame is average-pooled by this factor
+gripper:                # how the run-time policy sends the predicted gripper command
+  mode: continuous      # continuous (as predicted: the paper) | hysteresis (switched open/closed)
+  close_above: 0.7      # hysteresis: close past this fraction of the open -> closed range (EIPL robosuite)
+  open_below: 0.3       # hysteresis: open again below this fraction

@@ -17,6 +17,16 @@ image_loss_weight: 0.1   # next-frame loss weight (EIPL 0.1); only when models.<
 val_dataset: test        # validation every epoch on <paths.datasets>/<val_dataset>.npz
 num_workers: 0           # DataLoader workers, pinned (results differ between settings)
 num_threads: 1           # torch CPU threads, pinned (bits differ between counts; 1 is fastest on a shared 2-core CPU); 0 = torch default
+# Encoder pre-training (movgrasp.models.pretrain): the image encoder first learned as an
+# autoencoder of the training frames (EIPL's two-stage CAE-RNN); steps 0 = end to end (the paper).
+pretrain:
+  steps: 0               # Adam steps of the autoencoder stage
+  batch_size: 64         # frames per step
+  lr: 0.001
+  shift_px: 4            # random shift of each frame by up to this many pixels (DrQ-v2 / robomimic)
+  motion_weight: 20.0    # extra squared-error weight of pixels that differ from the median frame (the object is ~1 % of the frame)
+  motion_threshold: 0.1  # a pixel moves when |frame - median| summed over RGB in [0, 1] exceeds this
+  freeze: false          # keep the pre-trained encoder fixed while the policy trains (CAE-RNN)
 resume: true             # continue from <paths.models>/<run>/last.ckpt when present
 checkpoint_every_n_epochs: 10  # last.ckpt every n epochs and at the end; best.ckpt chosen among the same epochs
 # Overrides for one method only. The 27 manual demonstrations hold 9x the unique frames of

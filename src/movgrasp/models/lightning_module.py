@@ -23,7 +23,7 @@ import dataclasses
 import math
 import os
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +48,7 @@ from movgrasp.models.checkpoint import (
     load_checkpoint,
 )
 from movgrasp.models.policies import MIXING_MODES, ModelConfig, build_model, config_from_mapping
+from movgrasp.models.pretrain import PretrainConfig, pretrain_encoder
 
 
 #: Checkpoint entry holding the random generators' state (for bit-exact resumption).
@@ -104,6 +105,9 @@ class TrainConfig:
     # last.ckpt is written every this many epochs and at the end; best.ckpt is chosen
     # among the same epochs (a checkpoint per 0.2 s epoch would cost ~10 % of training).
     checkpoint_every_n_epochs: int = 10
+    # The encoder learned first as an autoencoder of the training frames, optionally kept
+    # frozen after (EIPL's two-stage CAE-RNN); steps 0 = end to end, as in the paper.
+    pretrain: PretrainConfig = field(default_factory=PretrainConfig)
 
     def validate(self) -> None:
         k = "train"
@@ -136,6 +140,7 @@ class TrainConfig:
             raise ConfigError(f"{k}.norm_high: {self.norm_high} must be > train.norm_low ({self.norm_low})")
         if not self.val_dataset or "/" in self.val_dataset:
             raise ConfigError(f"{k}.val_dataset: {self.val_dataset!r} must name a dataset (a file stem)")
+        self.pretrain.validate(f"{k}.pretrain")
 
 
 @dataclass
@@ -309,8 +314,13 @@ class MotionLightningModule(pl.LightningModule):
             joints = torch.cat((batch["joints"][:, :1], batch["commands"][:, :-1]), dim=1)
         return self._normalize(joints)
 
-    def losses(self, batch: dict[str, torch.Tensor], train: bool) -> dict[str, torch.Tensor]:
-        """Joint (and image) loss of a batch; ``train`` adds input noise and feedback mixing."""
+    def losses(self, batch: dict[str, torch.Tensor], train: bool, free_running: bool = False) -> dict[str, torch.Tensor]:
+        """Joint (and image) loss of a batch; ``train`` adds input noise and feedback mixing.
+
+        ``free_running`` (evaluation only) feeds the model its own predictions as joint
+        inputs from the second step on, with the dataset's frames: a model that only copies
+        the measured joints scores well teacher-forced and badly here.
+        """
         cfg = self.train_cfg
         images = batch["images"]  # [U, C, H, W] in [0, 1]; never modified in place (the collate keeps it)
         encoder_in = images
@@ -320,7 +330,7 @@ class MotionLightningModule(pl.LightningModule):
         joints = self._joint_inputs(batch)  # [B, T, J]
         if train and cfg.joint_noise_std > 0:
             joints = joints + cfg.joint_noise_std * torch.randn_like(joints)
-        mixing = cfg.input_mixing if train else 1.0
+        mixing = cfg.input_mixing if train else (0.0 if free_running else 1.0)
         out = self.model(features, joints, mixing=mixing, mixing_mode=cfg.input_mixing_mode)
         target = self._normalize(batch["commands"])  # commands[t]: the command after observing step t
         mask = batch["mask"]
@@ -374,7 +384,8 @@ class MotionLightningModule(pl.LightningModule):
             self.log("val_image_loss", losses["image_loss"], on_step=False, on_epoch=True, batch_size=size, sync_dist=True)
 
     def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.train_cfg.lr, weight_decay=self.train_cfg.weight_decay)
+        trainable = [p for p in self.parameters() if p.requires_grad]  # a frozen pre-trained encoder is left out
+        return torch.optim.Adam(trainable, lr=self.train_cfg.lr, weight_decay=self.train_cfg.weight_decay)
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint[META_KEY] = checkpoint_meta(
@@ -427,12 +438,16 @@ class MotionLightningModule(pl.LightningModule):
         )
 
     @torch.no_grad()
-    def dataset_loss(self, ds: SequenceDataset) -> float:
-        """Clean (no noise, no feedback) joint loss over a whole dataset, in normalised units."""
+    def dataset_loss(self, ds: SequenceDataset, free_running: bool = False) -> float:
+        """Clean (no noise) joint loss over a whole dataset, in normalised units.
+
+        Teacher-forced (measured joints in) by default; ``free_running`` feeds back the
+        model's own predictions instead (see :meth:`losses`).
+        """
         was_training = self.training
         self.eval()
         batch = {k: v.to(self.device) for k, v in _GatherBatch(ds)(list(range(len(ds)))).items()}
-        loss = float(self.losses(batch, train=False)["joint_loss"])
+        loss = float(self.losses(batch, train=False, free_running=free_running)["joint_loss"])
         self.train(was_training)
         return loss
 
@@ -579,6 +594,14 @@ def train_model(
 
     pl.seed_everything(seed, workers=True, verbose=False)
     module = MotionLightningModule(model_cfg, train_cfg, normalizer, name=name, method=method, seed=seed, out_dir=out_dir)
+    pretrain_metrics: dict[str, float] = {}
+    if train_cfg.pretrain.steps > 0 and ckpt_path is None:  # a resumed run has its encoder in last.ckpt
+        pretrain_metrics = pretrain_encoder(
+            module.model.encoder, model_cfg.encoder, train_ds.frames, train_cfg.pretrain, seed,
+            model_cfg.image_height, model_cfg.image_width,
+        )
+    if train_cfg.pretrain.freeze:
+        module.model.encoder.requires_grad_(False)
     datamodule = SequenceDataModule(train_ds, val_ds, train_cfg)
     checkpoints = BestCheckpoint(
         dirpath=out_dir,
@@ -630,6 +653,8 @@ def train_model(
     metrics = {
         "train_loss": module.dataset_loss(train_ds),
         "val_loss": module.dataset_loss(val_ds),
+        "val_free_loss": module.dataset_loss(val_ds, free_running=True),
+        **pretrain_metrics,
         # After ddp_spawn this process's trainer has no loop state: count from what rank 0 wrote.
         "epochs": load_checkpoint(last).epoch + 1,
     }

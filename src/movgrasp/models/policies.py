@@ -36,6 +36,34 @@ from movgrasp.models.encoders import EncoderConfig, build_encoder
 
 MODEL_KINDS = ("lstm", "gru", "ffn", "tdnn")
 MIXING_MODES = ("blend", "sample")
+GRIPPER_MODES = ("continuous", "hysteresis")
+
+
+@dataclass
+class GripperConfig:
+    """How the run-time policy turns the predicted gripper command into the one it sends.
+
+    ``continuous`` sends the prediction as it is (the paper). ``hysteresis`` treats the
+    gripper as the open/close decision it is (EIPL's robosuite controller, notes §6): the
+    command is sent fully closed once the prediction has gone ``close_above`` of the way
+    from the open to the closed end of the training data, and fully open again only once
+    it falls back below ``open_below``. MSE on a switch of uncertain timing trains a ramp;
+    sent as a ramp, the fingers squeeze before the object is between them, and a dip of
+    the ramp after the grasp lets the object go.
+    """
+
+    mode: str = "continuous"  # continuous | hysteresis
+    close_above: float = 0.7  # fraction of the open -> closed range
+    open_below: float = 0.3
+
+    def validate(self, key: str) -> None:
+        if self.mode not in GRIPPER_MODES:
+            raise ConfigError(f"{key}.mode: {self.mode!r} (allowed: {', '.join(GRIPPER_MODES)})")
+        if not 0.0 <= self.open_below <= self.close_above <= 1.0:
+            raise ConfigError(
+                f"{key}: open_below {self.open_below} and close_above {self.close_above} must satisfy "
+                "0 <= open_below <= close_above <= 1"
+            )
 
 
 @dataclass
@@ -53,12 +81,14 @@ class ModelConfig:
     image_channels: int = 3
     predict_image: bool = False  # also predict the next frame (EIPL-style image loss); off in the paper config
     image_scale: int = 4  # the predicted next frame is the real one average-pooled by this factor
+    gripper: GripperConfig = field(default_factory=GripperConfig)  # how the run-time policy sends the gripper command
 
     def validate(self, key: str = "model") -> None:
         """Raise :class:`ConfigError` naming ``key`` on a value outside its allowed range."""
         if self.kind not in MODEL_KINDS:
             raise ConfigError(f"{key}.kind: {self.kind!r} is not a model kind (allowed: {', '.join(MODEL_KINDS)})")
         self.encoder.validate(f"{key}.encoder")
+        self.gripper.validate(f"{key}.gripper")
         for name in ("hidden_dim", "joint_dim", "image_height", "image_width", "image_channels", "image_scale"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{key}.{name}: {getattr(self, name)} must be >= 1")

@@ -15,17 +15,58 @@ p * sensor + (1 - p) * the previous prediction, in normalised units; p = 1 (the
 default) feeds the sensor only. A model trained to read the previous command
 (``joint_input: previous_command``) is fed its own previous prediction from the second
 step on; the measured joints are used at the first step only.
+
+Batch invariance: a row's commands and state are the same bits whatever the batch size,
+the row's place in it and the other rows' contents. CPU kernels choose their summation
+order by the shape of the call (a 1-row matrix product is summed differently from a
+20-row one), so the network only ever sees blocks of exactly :data:`MODEL_ROWS` rows: a
+batch is cut into such blocks, the last one padded with zero rows whose outputs are
+dropped (``tests/models/test_policy.py``, ``tests/rollout/test_batch_invariance.py``).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 import torch
 
 from movgrasp.errors import ConfigError, DataFormatError
 from movgrasp.models.checkpoint import PolicyCheckpoint, load_checkpoint
+
+#: Rows of every network call (encoder and step): batches are cut into blocks of this
+#: many rows and the last block is padded with zero rows. Measured on a 2-core CPU, torch
+#: 2.13, one thread: rows of a fixed-shape call are bitwise independent of their place
+#: and of the other rows (1 to 20 rows, every model kind), while calls of different row
+#: counts differ in the last float32 bits. 4 keeps one trial's step near its unpadded
+#: cost and a 20-trial lock-step step about as fast as one 20-row call. Changing it
+#: changes the bits of every trial (re-run the evaluation).
+MODEL_ROWS = 4
+
+
+def _map_rows(fn: Callable[[torch.Tensor], torch.Tensor], carry: Any) -> Any:
+    """``fn`` applied to every tensor of a carry (None, a tensor, or a tuple of them)."""
+    if carry is None:
+        return None
+    if isinstance(carry, torch.Tensor):
+        return fn(carry)
+    return type(carry)(_map_rows(fn, c) for c in carry)
+
+
+def _cat_rows(parts: list[Any]) -> Any:
+    """Concatenate along rows a list of like-structured carries (or tensors)."""
+    first = parts[0]
+    if first is None or len(parts) == 1:
+        return first
+    if isinstance(first, torch.Tensor):
+        return torch.cat(parts)
+    return type(first)(_cat_rows([p[i] for p in parts]) for i in range(len(first)))
+
+
+def _pad_rows(tensor: torch.Tensor, rows: int) -> torch.Tensor:
+    missing = rows - tensor.shape[0]
+    return tensor if missing == 0 else torch.cat((tensor, tensor.new_zeros((missing, *tensor.shape[1:]))))
 
 
 class Policy:
@@ -116,6 +157,18 @@ class Policy:
         self._carry = None
         self._previous: torch.Tensor | None = None  # [B, J] previous prediction, normalised
         self._state: torch.Tensor | None = None
+        self._gripper_closed = np.zeros(batch_size, dtype=bool)  # hysteresis decision per trial
+
+    def _send_gripper(self, command: np.ndarray) -> np.ndarray:
+        """Apply the gripper mode to real-unit commands [B, J] (in place); returns them."""
+        cfg = self.checkpoint.model_config.gripper
+        if cfg.mode == "continuous":
+            return command
+        opened, closed = float(self.checkpoint.normalizer.upper[-1]), float(self.checkpoint.normalizer.lower[-1])
+        closing = (opened - command[:, -1].astype(np.float64)) / (opened - closed)  # 0 open .. 1 closed
+        self._gripper_closed = np.where(self._gripper_closed, closing >= cfg.open_below, closing > cfg.close_above)
+        command[:, -1] = np.where(self._gripper_closed, closed, opened).astype(np.float32)
+        return command
 
     def _check(self, image: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         image = np.asarray(image)
@@ -143,15 +196,34 @@ class Policy:
         Returns the next joint command, float32 [J] or [B, J], in real units.
         """
         image, joints, single = self._check(image, joints)
-        frames = torch.from_numpy(image).to(self.device).permute(0, 3, 1, 2).float().div_(255.0)  # [B, C, H, W]
         sensor = (torch.from_numpy(joints).to(self.device) - self._lower) * self._scale + self._low  # [B, J]
         if self._previous is not None:
             if self.joint_input == "previous_command":
                 sensor = self._previous
             if self._mixing < 1.0:
                 sensor = self._mixing * sensor + (1.0 - self._mixing) * self._previous
-        feature = self.model.encode(frames)  # [B, E]
-        prediction, self._state, self._carry = self.model.step(feature, sensor, self._carry)
+        prediction, self._state, self._carry = self._run_model(image, sensor, self._carry)
         self._previous = prediction
         command = ((prediction - self._low) / self._scale + self._lower).cpu().numpy().astype(np.float32)
+        command = self._send_gripper(command)
         return command[0] if single else command
+
+    def _run_model(self, image: np.ndarray, sensor: torch.Tensor, carry: Any) -> tuple[torch.Tensor, torch.Tensor, Any]:
+        """The network on uint8 frames [B, H, W, 3] and normalised joints [B, J], in blocks of :data:`MODEL_ROWS`.
+
+        Returns the prediction [B, J], the state [B, D] and the new carry, as one
+        ``model.step`` on B rows would, but each row computed in a call of the same shape.
+        """
+        rows = MODEL_ROWS
+        parts = []
+        for start in range(0, image.shape[0], rows):
+            stop = min(start + rows, image.shape[0])
+            block = np.zeros((rows, *image.shape[1:]), dtype=np.uint8)
+            block[: stop - start] = image[start:stop]
+            frames = torch.from_numpy(block).to(self.device).permute(0, 3, 1, 2).float().div_(255.0)  # [rows, C, H, W]
+            feature = self.model.encode(frames)  # [rows, E]
+            joint = _pad_rows(sensor[start:stop], rows)
+            out = self.model.step(feature, joint, _map_rows(lambda t: _pad_rows(t[start:stop], rows), carry))
+            parts.append(_map_rows(lambda t: t[: stop - start], tuple(out)))
+        prediction, state, new_carry = _cat_rows(parts)
+        return prediction, state, new_carry
