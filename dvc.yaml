@@ -1,6 +1,8 @@
 # The paper's pipeline: teach -> augment -> train (one per run) -> evaluate (one per run) -> report.
 # Every stage is a Hydra app reading the committed params.yaml (the composition of conf/;
 # `make params`). `dvc exp run -S key=value` recomposes conf/ first.
+# Code deps are each stage's import closure (lazy, function-level imports included), per file
+# unless the stage reaches the whole package; tests/pipeline/test_dvc_deps.py checks them.
 vars:
   - hydra: >-
       --config-dir . --config-name params hydra.run.dir=. hydra.output_subdir=null
@@ -11,12 +13,30 @@ stages:
     cmd: python -m movgrasp.teach ${hydra}
     deps:
       - src/movgrasp/teach.py
-      - src/movgrasp/world
-      - src/movgrasp/teleop/ideal.py
-      - src/movgrasp/teleop/operator.py
-      - src/movgrasp/teleop/record.py
+      - src/movgrasp/__init__.py
+      - src/movgrasp/stage.py
+      - src/movgrasp/errors.py
+      - src/movgrasp/io.py
+      - src/movgrasp/world/__init__.py
+      - src/movgrasp/world/config.py
+      - src/movgrasp/world/env.py
+      - src/movgrasp/world/figures.py
+      - src/movgrasp/world/kinematics.py
+      - src/movgrasp/world/objects.py
+      - src/movgrasp/world/profiles.py
+      - src/movgrasp/world/assets
+      - src/movgrasp/teleop
+      - src/movgrasp/robot/__init__.py
       - src/movgrasp/robot/base.py
       - src/movgrasp/robot/mujoco_robot.py
+      - src/movgrasp/robot/camera.py
+      - src/movgrasp/robot/hardware_env.py
+      - src/movgrasp/robot/dynamixel/__init__.py
+      - src/movgrasp/robot/dynamixel/bus.py
+      - src/movgrasp/robot/dynamixel/calibration.py
+      - src/movgrasp/robot/dynamixel/follower.py
+      - src/movgrasp/robot/dynamixel/tables.py
+      - src/movgrasp/data/__init__.py
       - src/movgrasp/data/episode.py
     params:
       - seed
@@ -33,7 +53,12 @@ stages:
     cmd: python -m movgrasp.augment ${hydra}
     deps:
       - src/movgrasp/augment.py
+      - src/movgrasp/__init__.py
+      - src/movgrasp/stage.py
+      - src/movgrasp/errors.py
+      - src/movgrasp/io.py
       - src/movgrasp/data
+      - src/movgrasp/analysis/__init__.py
       - src/movgrasp/analysis/augmentation_figure.py
       - data/raw
     params:
@@ -51,7 +76,14 @@ stages:
       cmd: python -m movgrasp.train ${hydra} method=${item.method} model=${item.model} seed=${item.seed}
       deps:
         - src/movgrasp/train.py
+        - src/movgrasp/__init__.py
+        - src/movgrasp/stage.py
+        - src/movgrasp/errors.py
+        - src/movgrasp/io.py
         - src/movgrasp/models
+        - src/movgrasp/data
+        - src/movgrasp/analysis/__init__.py
+        - src/movgrasp/analysis/attention.py
         - data/datasets/${item.method}.npz
         - data/datasets/test.npz
       params:
@@ -76,9 +108,31 @@ stages:
       cmd: python -m movgrasp.evaluate ${hydra} method=${item.method} model=${item.model} seed=${item.seed}
       deps:
         - src/movgrasp/evaluate.py
+        - src/movgrasp/__init__.py
+        - src/movgrasp/stage.py
+        - src/movgrasp/errors.py
+        - src/movgrasp/io.py
         - src/movgrasp/rollout
-        - src/movgrasp/world
+        - src/movgrasp/world/__init__.py
+        - src/movgrasp/world/config.py
+        - src/movgrasp/world/env.py
+        - src/movgrasp/world/kinematics.py
+        - src/movgrasp/world/objects.py
+        - src/movgrasp/world/profiles.py
+        - src/movgrasp/world/assets
         - src/movgrasp/models
+        - src/movgrasp/data
+        - src/movgrasp/teleop
+        - src/movgrasp/robot/__init__.py
+        - src/movgrasp/robot/base.py
+        - src/movgrasp/robot/mujoco_robot.py
+        - src/movgrasp/robot/camera.py
+        - src/movgrasp/robot/hardware_env.py
+        - src/movgrasp/robot/dynamixel/__init__.py
+        - src/movgrasp/robot/dynamixel/bus.py
+        - src/movgrasp/robot/dynamixel/calibration.py
+        - src/movgrasp/robot/dynamixel/follower.py
+        - src/movgrasp/robot/dynamixel/tables.py
         - models/${key}/best.ckpt
         - models/${key}/last.ckpt
       params:
@@ -96,9 +150,25 @@ stages:
     cmd: python -m movgrasp.report ${hydra}
     deps:
       - src/movgrasp/report.py
-      - src/movgrasp/analysis
+      - src/movgrasp/__init__.py
+      - src/movgrasp/stage.py
+      - src/movgrasp/errors.py
+      - src/movgrasp/io.py
+      - src/movgrasp/analysis/__init__.py
+      - src/movgrasp/analysis/ablations.py
+      - src/movgrasp/analysis/figures.py
+      - src/movgrasp/analysis/pca.py
+      - src/movgrasp/analysis/report.py
+      - src/movgrasp/analysis/stats.py
+      - src/movgrasp/analysis/tables.py
+      - src/movgrasp/analysis/trials.py
       - src/movgrasp/models
-      - src/movgrasp/data/augmentation.py
+      - src/movgrasp/data
+      - src/movgrasp/rollout/__init__.py
+      - src/movgrasp/rollout/grid.py
+      - src/movgrasp/rollout/labels.py
+      - src/movgrasp/rollout/loop.py
+      - src/movgrasp/rollout/vector.py
       - results
       - models
       - data/raw/slow
