@@ -3,7 +3,10 @@
 Reads ``<paths.datasets>/<method>.npz`` (training) and ``<paths.datasets>/<train.val_dataset>.npz``
 (validation), trains ``models.<model>`` with ``train`` and ``trainer`` settings, and writes
 ``<paths.models>/<method>-<model>-s<seed>/`` with ``last.ckpt``, ``best.ckpt``,
-``metrics.csv`` and ``metrics.json``::
+``metrics.csv`` and ``metrics.json``. The metrics hold, besides the losses (teacher-forced
+and free-running), the attention figures of ``best.ckpt`` on the slow demonstrations in
+``teach.slow_dir`` (:func:`movgrasp.analysis.attention.attention_metrics`), the screen
+that costs no closed loop::
 
     python -m movgrasp.train --config-dir . --config-name params hydra.run.dir=. \\
         hydra.output_subdir=null hydra/job_logging=disabled hydra/hydra_logging=disabled \\
@@ -76,12 +79,33 @@ def train_from_config(cfg: DictConfig) -> dict[str, Any]:
         out_dir=out_dir,
         model_key=f"models.{model}",
     )
+    attention = _attention(out_dir, (c.get("teach") or {}).get("slow_dir"))
+    if attention:
+        from movgrasp.io import write_json
+
+        metrics["attention"] = attention
+        write_json(out_dir / "metrics.json", metrics)
     print(
         f"movgrasp train: {out_dir}: {metrics['epochs']} epochs in {time.perf_counter() - start:.0f} s, "
         f"train_loss {metrics['train_loss']:.5f}, val_loss {metrics['val_loss']:.5f}",
         file=sys.stderr,
     )
     return metrics
+
+
+def _attention(run_dir: Path, slow_dir: Any) -> dict[str, Any]:
+    """Attention figures of the run's best checkpoint on the slow demonstrations (none without them)."""
+    from movgrasp.analysis.attention import attention_metrics
+    from movgrasp.data.episode import read_episode
+    from movgrasp.models import Policy
+
+    files = sorted(Path(slow_dir).glob("*.npz")) if isinstance(slow_dir, str) and Path(slow_dir).is_dir() else []
+    checkpoint = run_dir / "best.ckpt" if (run_dir / "best.ckpt").is_file() else run_dir / "last.ckpt"
+    if not files:
+        return {}
+    policy = Policy.from_checkpoint(checkpoint)
+    episodes = {f.stem: read_episode(f) for f in files}
+    return attention_metrics(policy, {k: (e.images, e.joints) for k, e in episodes.items()})
 
 
 @hydra.main(version_base="1.3", config_path="../../conf", config_name="config")

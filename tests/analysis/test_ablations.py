@@ -61,3 +61,17 @@ def test_report_of_a_sweep_writes_the_ablation_table(tmp_path):
     assert table.loc["baseline", "seeds"] == "0 1" and table.loc["baseline", "total_mean"] == 0.75
     assert table.loc["train.lr=0.01", "total_mean"] == 0.25
     assert "train.lr=0.01" in (sweep / "report" / "tables" / "ablations.md").read_text()
+
+
+def test_perception_and_execution_rates_and_attention_columns():
+    # Half the trials succeed; of the failures, those at lanes A and B never reached the object.
+    rows = [dict(r, configuration="c") for r in trial_rows(
+        "proposed", "lstm", 0, lambda c, l: 0.5, failure=lambda c, l, k: "no_reach" if l in "AB" else "dropped")]
+    attention = {("c", 0): {"object_x_r2": 0.9812, "min_tracking_keypoints": 2, "mean_object_sensitivity_rad": 0.25}}
+    row = build_ablations(pd.DataFrame(rows), attention=attention).iloc[0]
+    # 160 trials: 80 successes, 32 never reached (lanes A, B: 2 of 4 trials x 8 conditions x 2 lanes).
+    assert row["reached_mean"] == (160 - 32) / 160
+    assert row["held_given_reached_mean"] == 80 / 128
+    assert row["attention_per_seed"] == "s0: 0.98/2/0.25"
+    md = ablations_markdown(build_ablations(pd.DataFrame(rows)))
+    assert "| 80 | 62 | s0: 50 %" in md and md.rstrip().endswith("| s0: – |")

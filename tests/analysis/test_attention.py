@@ -3,7 +3,9 @@
 import numpy as np
 import torch
 
-from movgrasp.analysis.attention import inspect_policy, object_mask, object_x, without_object
+from movgrasp.analysis.attention import (
+    attention_metrics, inspect_policy, object_mask, object_readout_r2, object_x, without_object,
+)
 from movgrasp.models import Policy
 
 from .synthetic import camera_frames, write_tiny_checkpoint
@@ -34,3 +36,28 @@ def test_a_policy_blind_to_the_object_scores_zero_and_a_seeing_one_does_not(tmp_
         first.weight.zero_()
     blind = inspect_policy(policy, images, joints)
     assert blind.object_sensitivity_rad == 0.0 and blind.tracking_keypoints == 0
+
+
+def test_object_readout_r2_is_one_for_a_linear_feature_and_nan_without_enough_frames():
+    x = np.linspace(0.1, 0.9, 30)
+    features = np.column_stack([3 * x + 1, np.cos(np.arange(30))])
+    assert abs(object_readout_r2(features, x) - 1.0) < 1e-12
+    unrelated = np.column_stack([np.sin(7 * np.arange(30.0))])
+    assert object_readout_r2(unrelated, x) < 0.5
+    target = np.full(30, np.nan)
+    target[:2] = 0.5
+    assert np.isnan(object_readout_r2(features, target))
+
+
+def test_attention_metrics_per_demonstration_and_pooled(tmp_path):
+    path = tmp_path / "tiny.ckpt"
+    write_tiny_checkpoint(path, "lstm", "proposed", 0)
+    policy = Policy.from_checkpoint(path)
+    demos = {name: (camera_frames(steps=30, lane=lane), np.zeros((30, 5), np.float32)) for name, lane in (("A", 0), ("E", 4))}
+    metrics = attention_metrics(policy, demos)
+    assert set(metrics["demonstrations"]) == {"A", "E"}
+    single = inspect_policy(policy, *demos["A"])
+    assert metrics["demonstrations"]["A"]["object_sensitivity_rad"] == single.object_sensitivity_rad
+    assert metrics["min_tracking_keypoints"] == min(v["tracking_keypoints"] for v in metrics["demonstrations"].values())
+    assert 0.0 <= metrics["object_x_r2"] <= 1.0
+    assert attention_metrics(policy, {}) == {}

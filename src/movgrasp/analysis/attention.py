@@ -9,12 +9,17 @@ such a model then reaches at the wrong time. Two measurements tell the two apart
   the object is visible between each keypoint's image x and the object's (the centroid
   of its red pixels: the taught object is red, as in the paper). A keypoint that follows
   the object has a correlation near 1; a keypoint stuck on a border or on the arm does not.
+- **object read-out**: for any encoder, the R² of a least-squares linear read-out of
+  the object's image x from the features f_t, over the frames in which it is visible.
 - **object sensitivity**: the policy is run teacher-forced twice over the demonstration,
   once on the real frames and once with the object's pixels painted the belt's colour.
   The mean absolute difference of the predicted commands (j1..j4 [rad]) is ~0 for a
   policy that ignores the object.
 
     python -m movgrasp.analysis.attention models/proposed-lstm-s0/best.ckpt data/raw/slow/slow_01_C_050rpm_d00.npz
+
+The ``train`` stage writes :func:`attention_metrics` over the taught lanes' slow
+demonstrations into ``models/<run>/metrics.json``: a screen that costs no closed loop.
 """
 
 from __future__ import annotations
@@ -69,6 +74,51 @@ class AttentionReport:
         return int(np.sum(np.nan_to_num(self.keypoint_correlation) > 0.9))
 
 
+def _features(policy, images: np.ndarray) -> np.ndarray:
+    """float [T, E]: the policy's image features f_t of uint8 frames [T, H, W, 3]."""
+    import torch
+
+    with torch.inference_mode():
+        frames = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div(255.0)
+        return policy.model.encode(frames).numpy().astype(np.float64)
+
+
+def object_readout_r2(features: np.ndarray, target: np.ndarray) -> float:
+    """R² of the least-squares affine read-out of ``target`` [T] from ``features`` [T, E] (NaN rows skipped)."""
+    seen = ~np.isnan(target)
+    if seen.sum() <= features.shape[1] + 1:
+        return float("nan")
+    design = np.column_stack([features[seen], np.ones(int(seen.sum()))])
+    coef, *_ = np.linalg.lstsq(design, target[seen], rcond=None)
+    residual = float(((design @ coef - target[seen]) ** 2).sum())
+    total = float(((target[seen] - target[seen].mean()) ** 2).sum())
+    return 1.0 - residual / total if total > 0 else float("nan")
+
+
+def attention_metrics(policy, demonstrations: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict:
+    """The attention figures over named demonstrations {name: (images, joints)}.
+
+    Per demonstration: keypoints tracking the object and object sensitivity; pooled over
+    all: the object read-out R² and the least tracking keypoints / mean sensitivity.
+    """
+    per: dict[str, dict[str, float | int]] = {}
+    features, targets = [], []
+    for name, (images, joints) in sorted(demonstrations.items()):
+        report = inspect_policy(policy, images, joints)
+        per[name] = {"tracking_keypoints": report.tracking_keypoints, "object_sensitivity_rad": report.object_sensitivity_rad}
+        features.append(_features(policy, images))
+        targets.append(object_x(images))
+    if not per:
+        return {}
+    r2 = object_readout_r2(np.concatenate(features), np.concatenate(targets))
+    return {
+        "demonstrations": per,
+        "min_tracking_keypoints": int(min(v["tracking_keypoints"] for v in per.values())),
+        "mean_object_sensitivity_rad": float(np.mean([v["object_sensitivity_rad"] for v in per.values()])),
+        "object_x_r2": None if np.isnan(r2) else float(r2),
+    }
+
+
 def _teacher_forced(policy, images: np.ndarray, joints: np.ndarray) -> np.ndarray:
     policy.reset(1)
     return np.stack([policy.step(images[t], joints[t]) for t in range(len(images))])
@@ -76,14 +126,10 @@ def _teacher_forced(policy, images: np.ndarray, joints: np.ndarray) -> np.ndarra
 
 def inspect_policy(policy, images: np.ndarray, joints: np.ndarray) -> AttentionReport:
     """Both measurements for ``policy`` (a :class:`movgrasp.models.Policy`) on one demonstration."""
-    import torch
-
     correlation = None
     encoder = getattr(policy.model, "encoder", None)
     if encoder is not None and hasattr(encoder, "keypoint_maps"):
-        with torch.inference_mode():
-            frames = torch.from_numpy(images).permute(0, 3, 1, 2).float().div(255.0)
-            keypoints = encoder(frames).reshape(len(images), -1, 2)[..., 0].numpy()  # [T, K] image x
+        keypoints = _features(policy, images).reshape(len(images), -1, 2)[..., 0]  # [T, K] image x
         target = object_x(images)
         seen = ~np.isnan(target)
         correlation = np.full(keypoints.shape[1], np.nan)

@@ -490,6 +490,22 @@ def _sweep_summary(trials: pd.DataFrame, cfg: ReportConfig) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _sweep_attention(trials: pd.DataFrame, configurations: dict[str, str], root: str) -> dict[tuple[str, int], dict]:
+    """(configuration, seed) -> the ``attention`` entry of the job's ``models/<run>/metrics.json``, where present."""
+    found: dict[tuple[str, int], dict] = {}
+    for source, group in trials.groupby("source", sort=True):
+        job = job_overrides(source, root)[0]
+        for (method, model, seed), _ in group.groupby(["method", "model", "seed"]):
+            path = job / "models" / f"{method}-{model}-s{seed}" / "metrics.json"
+            try:
+                entry = json.loads(path.read_text(encoding="utf-8")).get("attention") if path.is_file() else None
+            except (json.JSONDecodeError, AttributeError, UnicodeDecodeError):
+                entry = None  # an unreadable file is shown as no figures, not a failed report
+            if isinstance(entry, dict):
+                found[(configurations[source], int(seed))] = entry
+    return found
+
+
 def _sweep_markdown(frame: pd.DataFrame) -> str:
     out = ["**Sweep summary**: one line per job (Table I success rates pooled over conditions).", "",
            "| job | overrides | policies | trials | success | Table I taught | Table I untaught |",
@@ -597,7 +613,8 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
         write_csv(out("tables/sweep_summary.csv"), summary)
         write_text(out("tables/sweep_summary.md"), _sweep_markdown(summary))
         configurations = {source: configuration_of(job_overrides(source, cfg.sweep_dir)[1]) for source in trials["source"].unique()}
-        ablations = build_ablations(trials.assign(configuration=trials["source"].map(configurations)), tc.table1_task, tc.confidence)
+        ablations = build_ablations(trials.assign(configuration=trials["source"].map(configurations)), tc.table1_task,
+                                    tc.confidence, _sweep_attention(trials, configurations, cfg.sweep_dir))
         write_csv(out("tables/ablations.csv"), ablations)
         write_text(out("tables/ablations.md"), ablations_markdown(ablations, tc.confidence))
 
