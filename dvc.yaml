@@ -86,10 +86,12 @@ stages:
         - src/movgrasp/analysis/attention.py
         - data/datasets/${item.method}.npz
         - data/datasets/test.npz
+        - data/raw/slow
       params:
         - models.${item.model}
         - train
         - trainer
+        - teach.slow_dir
       outs:
         - models/${key}/best.ckpt
         - models/${key}/last.ckpt
