@@ -70,6 +70,34 @@ stages:
       - reports/figures/augmentation.png:
           cache: false
 
+  replay:
+    cmd: python -m movgrasp.replay ${hydra}
+    deps:
+      - src/movgrasp/replay.py
+      - src/movgrasp/__init__.py
+      - src/movgrasp/stage.py
+      - src/movgrasp/errors.py
+      - src/movgrasp/io.py
+      - src/movgrasp/data
+      - src/movgrasp/rollout
+      - src/movgrasp/world/__init__.py
+      - src/movgrasp/world/config.py
+      - src/movgrasp/world/env.py
+      - src/movgrasp/world/kinematics.py
+      - src/movgrasp/world/objects.py
+      - src/movgrasp/world/profiles.py
+      - src/movgrasp/world/assets
+      - src/movgrasp/robot/__init__.py
+      - src/movgrasp/robot/base.py
+      - src/movgrasp/robot/mujoco_robot.py
+      - data/datasets/proposed.npz
+      - data/datasets/conventional.npz
+    params:
+      - replay
+      - world
+    outs:
+      - results/replay/replay.csv
+
   train:
     foreach: ${runs}
     do:
@@ -158,6 +186,7 @@ stages:
       - src/movgrasp/io.py
       - src/movgrasp/analysis/__init__.py
       - src/movgrasp/analysis/ablations.py
+      - src/movgrasp/analysis/fidelity.py
       - src/movgrasp/analysis/figures.py
       - src/movgrasp/analysis/pca.py
       - src/movgrasp/analysis/report.py

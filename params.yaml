@@ -503,6 +503,12 @@ eval:
       - roll
       trials: 10
       episode_steps: 140
+replay:
+  datasets:
+  - proposed
+  - conventional
+  seed_base: 200000
+  limit: null
 report:
   results_dir: null
   models_dir: null

@@ -14,6 +14,7 @@ defaults:
   - train: default
   - trainer: cpu
   - eval: default
+  - replay: default
   - report: default
   - robot: sim
   - experiment: paper

@@ -32,6 +32,8 @@ eval:
       lanes: [C]
       objects: [red_ball, silver_can]
       trials: 1
+replay:
+  limit: 2                 # 2 sequences per dataset
 report:
   probe:
     folds: 2

@@ -163,7 +163,7 @@ STAGES = sorted(stage_deps())
 
 
 def test_every_stage_has_an_entry_point():
-    assert STAGES == sorted(["teach", "augment", "train", "evaluate", "report"])
+    assert STAGES == sorted(["teach", "augment", "replay", "train", "evaluate", "report"])
     for stage in STAGES:
         assert module_file(f"{PACKAGE}.{stage}") is not None, stage
 

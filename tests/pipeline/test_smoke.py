@@ -55,7 +55,7 @@ def test_every_declared_output_exists_and_is_well_formed(pipeline):
     params = yaml.safe_load((repo / "params.yaml").read_text())
     lock = yaml.safe_load((repo / "dvc.lock").read_text())
     runs = params["runs"]
-    assert set(lock["stages"]) == {"teach", "augment", "report"} | {f"{s}@{r}" for s in ("train", "evaluate") for r in runs}
+    assert set(lock["stages"]) == {"teach", "augment", "replay", "report"} | {f"{s}@{r}" for s in ("train", "evaluate") for r in runs}
     for name, stage in lock["stages"].items():
         for out in stage.get("outs", []):
             assert (repo / out["path"]).exists(), f"{name}: declared output {out['path']} missing"
@@ -70,6 +70,13 @@ def test_every_declared_output_exists_and_is_well_formed(pipeline):
         assert metrics["epochs"] == params["train"]["max_epochs"]
         trials = pd.read_csv(repo / "results" / run / "trials.csv")
         assert len(trials) > 0 and set(trials["success"]) <= {0, 1}
+    # the replay ceiling: the first sequences of each dataset, teaching and fresh seeds, in the report
+    replay = pd.read_csv(repo / "results/replay/replay.csv")
+    assert len(replay) == 2 * 2 * len(params["replay"]["datasets"]) and set(replay["seed_kind"]) == {"teaching", "fresh"}
+    assert replay[replay["dataset"] == "proposed"]["success"].sum() >= 3  # the demonstrations' own commands grasp
+    assert "Replay ceiling" in (repo / "reports/report.md").read_text()
+    # the attention screen in every run's training metrics
+    assert all("attention" in json.loads((repo / "models" / r / "metrics.json").read_text()) for r in runs)
     # no stray Hydra folders
     assert not (repo / "outputs").exists() and not (repo / "multirun").exists()
 

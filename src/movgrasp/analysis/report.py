@@ -24,6 +24,7 @@ import pandas as pd
 
 from movgrasp.analysis import figures as fig
 from movgrasp.analysis.ablations import ablations_markdown, build_ablations, configuration_of, job_overrides
+from movgrasp.analysis.fidelity import fidelity_markdown, replay_summary, run_training_metrics, training_condition_table
 from movgrasp.analysis.pca import PCAResult, ProbeConfig, StateSummary, pca_states, summarise_states
 from movgrasp.analysis.tables import (
     PAPER_ROWS,
@@ -49,6 +50,7 @@ OUTPUTS: tuple[str, ...] = (
     "tables/table1_per_seed.csv", "tables/table1_per_seed.md",
     "tables/robustness.csv", "tables/robustness.md",
     "tables/internal_states.csv", "tables/internal_states.md", "tables/probe_accuracy.csv",
+    "tables/replay_ceiling.csv", "tables/training_conditions.csv", "tables/training_metrics.csv", "tables/fidelity.md",
     "figures/pca_lstm.png", "figures/pca_ffn.png", "figures/probe_accuracy.png",
     "figures/success_heatmap.png", "figures/training_curves.png", "figures/filmstrip_100rpm.png",
 )
@@ -608,6 +610,16 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
     robustness = build_robustness(table_trials, tc)
     write_csv(out("tables/robustness.csv"), robustness)
     write_text(out("tables/robustness.md"), robustness_markdown(robustness, tc))
+    replay_file = Path(cfg.results_dir) / "replay" / "replay.csv"
+    replay = replay_summary(pd.read_csv(replay_file) if replay_file.is_file() and not cfg.sweep_dir else pd.DataFrame())
+    conditions = training_condition_table(table_trials, tc.table1_task, cfg.taught_lanes)
+    training = run_training_metrics(cfg.models_dir, sorted({run_name(m, mo, s) for m, mo, s in
+                                                            zip(trials["method"], trials["model"], trials["seed"])}))
+    write_csv(out("tables/replay_ceiling.csv"), replay)
+    write_csv(out("tables/training_conditions.csv"), conditions)
+    write_csv(out("tables/training_metrics.csv"), training)
+    fidelity = fidelity_markdown(replay, conditions, training)
+    write_text(out("tables/fidelity.md"), fidelity)
     if cfg.sweep_dir:
         summary = _sweep_summary(trials, cfg)
         write_csv(out("tables/sweep_summary.csv"), summary)
@@ -672,12 +684,12 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
         fig.plot_filmstrip(images, caption, out("figures/filmstrip_100rpm.png"), fc)
 
     write_json(out("metrics.json"), _metrics(table, states_table))
-    md = _report_markdown(cfg, files, trials, table, per_seed, robustness, states_table, notes, pooled_ok)
+    md = _report_markdown(cfg, files, trials, table, per_seed, robustness, states_table, notes, pooled_ok, fidelity)
     write_text(out("report.md"), md)
     return written, notes
 
 
-def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, notes, pooled_ok) -> str:
+def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, notes, pooled_ok, fidelity) -> str:
     tc = cfg.tables
     sources = cfg.sweep_dir or cfg.results_dir
     backends = ", ".join(sorted(trials["backend"].unique()))
@@ -703,6 +715,7 @@ def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, no
               "Also as [CSV](tables/table1.csv) and [LaTeX](tables/table1.tex).", "",
               "![Success rate per lane and condition](figures/success_heatmap.png)", "",
               "### Seeds", "", per_seed_markdown(per_seed),
+              "## Imitation fidelity: the data's ceiling and the training conditions", "", fidelity,
               "## Robustness tasks (paper V-C to V-F)", "", robustness_markdown(robustness, tc),
               "## Internal representation (paper V-B, Fig. 5; V-F, Fig. 7)", "",
               "![PCA of the recurrent state](figures/pca_lstm.png)", "",
