@@ -28,6 +28,8 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+import numpy as np
+
 from benchmarks import repeat, summarize
 from movgrasp.data.augmentation import AugmentConfig
 from movgrasp.data.dataset import build_dataset, load_sources, save_dataset
@@ -165,7 +167,9 @@ def bench_lockstep(make_env, policy: Any, trials: int, steps: int, loop: LoopCon
     """The same ``trials`` trials one at a time and in lock-step (one process, one thread).
 
     The two are interleaved ``repeats`` times (so a change of machine load hits both);
-    ``speedup`` is the ratio of their medians.
+    ``speedup`` is the ratio of their medians. A trial does not depend on its batch
+    (``Policy.step`` is batch-invariant), so ``same_successes`` and ``same_commands``
+    (every sent command equal, bit for bit) must both be true.
     """
     envs = [make_env(steps) for _ in range(trials)]
     jobs = [TrialJob(EPISODE_SEED + i, trial_options(i), steps, {"task": "table1"}) for i in range(trials)]
@@ -194,6 +198,7 @@ def bench_lockstep(make_env, policy: Any, trials: int, steps: int, loop: LoopCon
         "lockstep": lock,
         "speedup": round(one["median"] / lock["median"], 4),
         "same_successes": [s.success for s in single] == [b.success for b in batched],
+        "same_commands": all(np.array_equal(s.commands, b.commands) for s, b in zip(single, batched)),
     }
 
 

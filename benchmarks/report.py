@@ -74,6 +74,10 @@ def _mark(target: dict[str, Any] | None) -> str:
     return f"{limit} {'✓' if target['met'] else '✗'}"
 
 
+def _yes(value: bool | None) -> str:
+    return "—" if value is None else ("yes" if value else "**no**")
+
+
 def _stat_row(name: str, stat: dict[str, Any] | None, unit: str, target: dict | None, note: str = "") -> str:
     if not stat:
         return f"| `{name}` | — | — | — | {_mark(target)} | not measured |"
@@ -143,7 +147,8 @@ def render_markdown(results: dict[str, Any]) -> str:
     ls = results.get("lockstep")
     if ls:
         row(f"| `lockstep_speedup` | {_fmt(ls['speedup'], '×')} | — | {ls['lockstep']['n']} | | {ls['trials']} trials × {ls['steps']} steps: "
-            f"one at a time {_fmt(ls['one_at_a_time_s'], 's')}, lock-step {_fmt(ls['lockstep_s'], 's')} |")
+            f"one at a time {_fmt(ls['one_at_a_time_s'], 's')}, lock-step {_fmt(ls['lockstep_s'], 's')}; "
+            f"same successes {_yes(ls.get('same_successes'))}, same commands bit for bit {_yes(ls.get('same_commands'))} |")
     row(_stat_row("repro_noop_s", results.get("repro_noop_s"), "s", t.get("repro_noop_s"), "second `dvc repro`"))
     row(f"| `bench_total_s` | {_fmt(results.get('bench_total_s'), 's')} | — | 1 | {_mark(t.get('bench_total_s'))} | whole run |")
     lines += ["", "## Inputs", ""]

@@ -44,5 +44,6 @@ def test_trained_policy_lockstep_rows_equal_one_at_a_time(tiny_checkpoint, env, 
     key = ("success", "failure", "grasp_time", "episode_time")
     assert [[r[k] for k in key] for r in rows_b] == [[r[k] for k in key] for r in rows_a]
     for b, a in zip(batched, alone):
-        # CPU kernels sum in a batch-size-dependent order: equal to float32 rounding, not bit for bit
-        np.testing.assert_allclose(b.commands, a.commands, atol=1e-4)
+        # Policy.step is batch-invariant: bit for bit, not just to float32 rounding
+        np.testing.assert_array_equal(b.raw_commands, a.raw_commands)
+        np.testing.assert_array_equal(b.commands, a.commands)

@@ -21,13 +21,14 @@ the row's place in it and the other rows' contents. CPU kernels choose their sum
 order by the shape of the call (a 1-row matrix product is summed differently from a
 20-row one), so the network only ever sees blocks of exactly :data:`MODEL_ROWS` rows: a
 batch is cut into such blocks, the last one padded with zero rows whose outputs are
-dropped (``tests/models/test_policy.py``, ``tests/rollout/test_batch_invariance.py``).
+dropped (``tests/models/test_policy_batch_invariance.py``,
+``tests/rollout/test_batch_invariance.py``).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -36,37 +37,17 @@ from movgrasp.errors import ConfigError, DataFormatError
 from movgrasp.models.checkpoint import PolicyCheckpoint, load_checkpoint
 
 #: Rows of every network call (encoder and step): batches are cut into blocks of this
-#: many rows and the last block is padded with zero rows. Measured on a 2-core CPU, torch
-#: 2.13, one thread: rows of a fixed-shape call are bitwise independent of their place
-#: and of the other rows (1 to 20 rows, every model kind), while calls of different row
-#: counts differ in the last float32 bits. 4 keeps one trial's step near its unpadded
-#: cost and a 20-trial lock-step step about as fast as one 20-row call. Changing it
-#: changes the bits of every trial (re-run the evaluation).
-MODEL_ROWS = 4
-
-
-def _map_rows(fn: Callable[[torch.Tensor], torch.Tensor], carry: Any) -> Any:
-    """``fn`` applied to every tensor of a carry (None, a tensor, or a tuple of them)."""
-    if carry is None:
-        return None
-    if isinstance(carry, torch.Tensor):
-        return fn(carry)
-    return type(carry)(_map_rows(fn, c) for c in carry)
-
-
-def _cat_rows(parts: list[Any]) -> Any:
-    """Concatenate along rows a list of like-structured carries (or tensors)."""
-    first = parts[0]
-    if first is None or len(parts) == 1:
-        return first
-    if isinstance(first, torch.Tensor):
-        return torch.cat(parts)
-    return type(first)(_cat_rows([p[i] for p in parts]) for i in range(len(first)))
-
-
-def _pad_rows(tensor: torch.Tensor, rows: int) -> torch.Tensor:
-    missing = rows - tensor.shape[0]
-    return tensor if missing == 0 else torch.cat((tensor, tensor.new_zeros((missing, *tensor.shape[1:]))))
+#: many rows and the last block is padded with zero rows. Measured on a 2-core Xeon,
+#: torch 2.13 CPU, one thread: the rows of a call of a fixed shape are bitwise
+#: independent of their place and of the other rows (1, 2, 4, 5, 8, 16, 20 rows; every
+#: model kind, both encoders), while calls of different row counts differ in the last
+#: float32 bits (the matrix products of the recurrent layer and the heads below 3-5
+#: rows, the cnn encoder's projection below 16). The paper encoder costs about 0.27 ms
+#: per call + 0.11 ms per row there: 2 rows add about 0.1 ms to one trial's step and
+#: 2.4 ms to a 20-trial step (10 calls instead of 1); 4 rows would add about 0.35 ms
+#: and 1.1 ms, taking the batch-1 step past its 1 ms benchmark target. Changing it
+#: changes the bits of every trial.
+MODEL_ROWS = 2
 
 
 class Policy:
@@ -154,7 +135,7 @@ class Policy:
         if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
             raise ConfigError(f"batch_size: {batch_size!r} must be a positive integer")
         self._batch = batch_size
-        self._carry = None
+        self._carry: list[Any] | None = None  # the model's carry, one per block of MODEL_ROWS rows
         self._previous: torch.Tensor | None = None  # [B, J] previous prediction, normalised
         self._state: torch.Tensor | None = None
         self._gripper_closed = np.zeros(batch_size, dtype=bool)  # hysteresis decision per trial
@@ -202,28 +183,33 @@ class Policy:
                 sensor = self._previous
             if self._mixing < 1.0:
                 sensor = self._mixing * sensor + (1.0 - self._mixing) * self._previous
-        prediction, self._state, self._carry = self._run_model(image, sensor, self._carry)
+        prediction, self._state = self._run_model(image, sensor)
         self._previous = prediction
         command = ((prediction - self._low) / self._scale + self._lower).cpu().numpy().astype(np.float32)
         command = self._send_gripper(command)
         return command[0] if single else command
 
-    def _run_model(self, image: np.ndarray, sensor: torch.Tensor, carry: Any) -> tuple[torch.Tensor, torch.Tensor, Any]:
+    def _run_model(self, image: np.ndarray, sensor: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The network on uint8 frames [B, H, W, 3] and normalised joints [B, J], in blocks of :data:`MODEL_ROWS`.
 
-        Returns the prediction [B, J], the state [B, D] and the new carry, as one
-        ``model.step`` on B rows would, but each row computed in a call of the same shape.
+        Returns the prediction [B, J] and the state [B, D] that one ``model.step`` on the
+        B rows would, each row computed in calls of the same shape. The batch is padded
+        with zero rows to whole blocks; ``self._carry`` keeps one carry per block.
         """
-        rows = MODEL_ROWS
-        parts = []
-        for start in range(0, image.shape[0], rows):
-            stop = min(start + rows, image.shape[0])
-            block = np.zeros((rows, *image.shape[1:]), dtype=np.uint8)
-            block[: stop - start] = image[start:stop]
-            frames = torch.from_numpy(block).to(self.device).permute(0, 3, 1, 2).float().div_(255.0)  # [rows, C, H, W]
-            feature = self.model.encode(frames)  # [rows, E]
-            joint = _pad_rows(sensor[start:stop], rows)
-            out = self.model.step(feature, joint, _map_rows(lambda t: _pad_rows(t[start:stop], rows), carry))
-            parts.append(_map_rows(lambda t: t[: stop - start], tuple(out)))
-        prediction, state, new_carry = _cat_rows(parts)
-        return prediction, state, new_carry
+        rows, n = MODEL_ROWS, image.shape[0]
+        blocks = -(-n // rows)
+        pixels = torch.from_numpy(image).to(self.device)  # uint8 [B, H, W, C]
+        if blocks * rows > n:
+            pixels = torch.cat((pixels, pixels.new_zeros((blocks * rows - n, *pixels.shape[1:]))))
+            sensor = torch.cat((sensor, sensor.new_zeros((blocks * rows - n, sensor.shape[1]))))
+        carries: list[Any] = [None] * blocks if self._carry is None else self._carry
+        predictions, states = [], []
+        for b in range(blocks):
+            block = slice(b * rows, (b + 1) * rows)
+            # New tensors, never views at an offset: every call sees the same shapes, strides and alignment.
+            frames = pixels[block].permute(0, 3, 1, 2).float().div_(255.0)  # [rows, C, H, W]
+            prediction, state, carries[b] = self.model.step(self.model.encode(frames), sensor[block].clone(), carries[b])
+            predictions.append(prediction)
+            states.append(state)
+        self._carry = carries
+        return torch.cat(predictions)[:n], torch.cat(states)[:n]

@@ -56,7 +56,8 @@ TRIAL_COLUMNS: tuple[str, ...] = (
 VIDEO_FORMATS = ("gif", "mp4")
 PARTIAL_DIR = ".partial"
 #: Bump when a change here changes what a finished batch holds (invalidates .partial/).
-PARTIAL_VERSION = 1
+#: 2: ``Policy.step`` became batch-invariant (other bits than version 1's batches).
+PARTIAL_VERSION = 2
 
 
 @dataclass(frozen=True)

@@ -11,10 +11,16 @@ N workers use N cores and never oversubscribe them. The batches are fixed by the
 list and ``batch_size`` alone, never by the number of workers or by which batches were
 already done, so the rows are the same however the work is spread or resumed.
 
-A trial's outcome does not depend on the batch it ran in: the same trial run alone
-(:func:`movgrasp.rollout.loop.run_trial`) gives the same success, failure label and
-grasp time (``tests/rollout/test_vector.py``). The commands themselves agree to the
-last few float32 bits only: CPU matrix kernels sum in a batch-size-dependent order.
+A trial does not depend on the batch it ran in, bit for bit: its record is a function
+of the policy, its seed and reset options, and the twin's config only. ``Policy.step``
+computes every row in network calls of one fixed shape
+(:data:`movgrasp.models.policy.MODEL_ROWS` rows), so a row's numbers do not depend on
+the batch size, its place in the batch or the other rows; physics and rendering are per
+env, and each env is reset with its trial's own seed, so reusing an env for later
+trials changes nothing. The same trial run alone
+(:func:`movgrasp.rollout.loop.run_trial`), in any batch size and over any number of
+workers gives the same commands, states and outcome
+(``tests/rollout/test_batch_invariance.py``).
 """
 
 from __future__ import annotations
