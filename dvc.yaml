@@ -136,7 +136,7 @@ stages:
     foreach: ${runs}
     do:
       cmd: python -m movgrasp.evaluate ${hydra} method=${item.method} model=${item.model} seed=${item.seed}
-      deps:
+      deps: &evaluate_code_and_checkpoints
         - src/movgrasp/evaluate.py
         - src/movgrasp/__init__.py
         - src/movgrasp/stage.py
@@ -174,6 +174,24 @@ stages:
         - results/${key}/rollouts
       metrics:
         - results/${key}/metrics.json:
+            cache: false
+
+  validate:
+    foreach: ${runs}
+    do:
+      cmd: >-
+        python -m movgrasp.evaluate ${hydra} method=${item.method} model=${item.model} seed=${item.seed}
+        paths.results=results/validation eval.seed_base=${validation.seed_base} 'eval.run_tasks=[table1]'
+        eval.tasks.table1.trials=${validation.trials} eval.record_images=false
+      deps: *evaluate_code_and_checkpoints  # the evaluate stage's code and checkpoints
+      params:
+        - eval
+        - world
+        - validation
+      outs:
+        - results/validation/${key}/trials.csv
+      metrics:
+        - results/validation/${key}/metrics.json:
             cache: false
 
   report:

@@ -507,8 +507,11 @@ replay:
   datasets:
   - proposed
   - conventional
-  seed_base: 200000
+  seed_base: 300000
   limit: null
+validation:
+  seed_base: 200000
+  trials: 2
 report:
   results_dir: null
   models_dir: null

@@ -153,25 +153,37 @@ def uncovered(closure: set[Path], deps: list[str]) -> list[Path]:
     return sorted(f for f in closure if not any(f == d or d in f.parents for d in dep_paths))
 
 
+def _stages() -> dict[str, dict]:
+    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text(encoding="utf-8"))["stages"]
+    return {name: spec["do"] if "foreach" in spec else spec for name, spec in stages.items()}
+
+
 def stage_deps() -> dict[str, list[str]]:
     """Stage name -> deps from dvc.yaml (``foreach`` stages keep theirs under ``do``)."""
-    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text(encoding="utf-8"))["stages"]
-    return {name: (spec["do"] if "foreach" in spec else spec).get("deps", []) for name, spec in stages.items()}
+    return {name: spec.get("deps", []) for name, spec in _stages().items()}
+
+
+def stage_module(stage: str) -> str:
+    """The module a stage's command runs (``python -m movgrasp.<module> ...``)."""
+    words = str(_stages()[stage]["cmd"]).split()
+    return words[words.index("-m") + 1]
 
 
 STAGES = sorted(stage_deps())
 
 
 def test_every_stage_has_an_entry_point():
-    assert STAGES == sorted(["teach", "augment", "replay", "train", "evaluate", "report"])
+    assert STAGES == sorted(["teach", "augment", "replay", "train", "evaluate", "validate", "report"])
     for stage in STAGES:
-        assert module_file(f"{PACKAGE}.{stage}") is not None, stage
+        assert module_file(stage_module(stage)) is not None, stage
+    assert stage_module("validate") == f"{PACKAGE}.evaluate"  # the evaluate stage on other trial seeds
 
 
 @pytest.mark.parametrize("stage", STAGES)
 def test_stage_deps_cover_its_import_closure(stage):
-    closure = import_closure(f"{PACKAGE}.{stage}")
-    assert Path(f"src/{PACKAGE}/{stage}.py") in closure
+    module = stage_module(stage)
+    closure = import_closure(module)
+    assert Path("src", *module.split(".")).with_suffix(".py") in closure
     missing = uncovered(closure, stage_deps()[stage])
     assert not missing, f"dvc.yaml stage {stage!r}: deps do not cover " + ", ".join(map(str, missing))
 

@@ -25,6 +25,7 @@ import pandas as pd
 from movgrasp.analysis import figures as fig
 from movgrasp.analysis.ablations import ablations_markdown, build_ablations, configuration_of, job_overrides
 from movgrasp.analysis.fidelity import fidelity_markdown, replay_summary, run_training_metrics, training_condition_table
+from movgrasp.analysis.selection import select_seeds, selected_trials, selection_markdown
 from movgrasp.analysis.pca import PCAResult, ProbeConfig, StateSummary, pca_states, summarise_states
 from movgrasp.analysis.tables import (
     PAPER_ROWS,
@@ -51,6 +52,7 @@ OUTPUTS: tuple[str, ...] = (
     "tables/robustness.csv", "tables/robustness.md",
     "tables/internal_states.csv", "tables/internal_states.md", "tables/probe_accuracy.csv",
     "tables/replay_ceiling.csv", "tables/training_conditions.csv", "tables/training_metrics.csv", "tables/fidelity.md",
+    "tables/selection.csv", "tables/table1_selected.csv", "tables/table1_selected.md",
     "figures/pca_lstm.png", "figures/pca_ffn.png", "figures/probe_accuracy.png",
     "figures/success_heatmap.png", "figures/training_curves.png", "figures/filmstrip_100rpm.png",
 )
@@ -620,6 +622,13 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
     write_csv(out("tables/training_metrics.csv"), training)
     fidelity = fidelity_markdown(replay, conditions, training)
     write_text(out("tables/fidelity.md"), fidelity)
+    validation_files = [] if cfg.sweep_dir else sorted((Path(cfg.results_dir) / "validation").glob("*/trials.csv"))
+    selection = select_seeds(read_trials_files(validation_files, cfg.taught_lanes) if validation_files else pd.DataFrame())
+    write_csv(out("tables/selection.csv"), selection)
+    selected = build_table1(selected_trials(table_trials, selection), tc) if not selection.empty else table.iloc[0:0]
+    write_csv(out("tables/table1_selected.csv"), selected)
+    chosen = selection_markdown(selection) + ("\n" + table1_markdown(selected, tc) if not selection.empty else "")
+    write_text(out("tables/table1_selected.md"), chosen)
     if cfg.sweep_dir:
         summary = _sweep_summary(trials, cfg)
         write_csv(out("tables/sweep_summary.csv"), summary)
@@ -684,12 +693,12 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
         fig.plot_filmstrip(images, caption, out("figures/filmstrip_100rpm.png"), fc)
 
     write_json(out("metrics.json"), _metrics(table, states_table))
-    md = _report_markdown(cfg, files, trials, table, per_seed, robustness, states_table, notes, pooled_ok, fidelity)
+    md = _report_markdown(cfg, files, trials, table, per_seed, robustness, states_table, notes, pooled_ok, fidelity, chosen)
     write_text(out("report.md"), md)
     return written, notes
 
 
-def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, notes, pooled_ok, fidelity) -> str:
+def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, notes, pooled_ok, fidelity, chosen) -> str:
     tc = cfg.tables
     sources = cfg.sweep_dir or cfg.results_dir
     backends = ", ".join(sorted(trials["backend"].unique()))
@@ -715,6 +724,10 @@ def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, no
               "Also as [CSV](tables/table1.csv) and [LaTeX](tables/table1.tex).", "",
               "![Success rate per lane and condition](figures/success_heatmap.png)", "",
               "### Seeds", "", per_seed_markdown(per_seed),
+              "### The policy chosen by validation (trial seeds apart from Table I's)", "",
+              "One seed per method and model, chosen by closed-loop success on validation trials that Table I "
+              "never uses; its Table I trials, which the choice did not see (the table above pools every seed).", "",
+              chosen,
               "## Imitation fidelity: the data's ceiling and the training conditions", "", fidelity,
               "## Robustness tasks (paper V-C to V-F)", "", robustness_markdown(robustness, tc),
               "## Internal representation (paper V-B, Fig. 5; V-F, Fig. 7)", "",

@@ -1,0 +1,33 @@
+"""Choosing a seed by validation trials, and its Table I beside the pooled one."""
+
+import pandas as pd
+
+from movgrasp.analysis.selection import select_seeds, selected_trials, selection_markdown
+
+from .synthetic import trial_rows
+
+
+def _rows(rates: dict[int, float], method="proposed", model="lstm", base=200000):
+    rows = []
+    for seed, rate in rates.items():
+        rows += [dict(r, trial_seed=r["trial_seed"] + base) for r in trial_rows(method, model, seed, lambda c, l, r=rate: r)]
+    return pd.DataFrame(rows)
+
+
+def test_the_seed_with_most_validation_successes_is_chosen_per_method_and_model():
+    validation = pd.concat([_rows({0: 0.25, 1: 0.75, 2: 0.5}), _rows({0: 0.5, 1: 0.5}, method="conventional")])
+    selection = select_seeds(validation).set_index(["method", "model", "seed"])
+    assert selection.loc[("proposed", "lstm", 1), "selected"]
+    assert not selection.loc[("proposed", "lstm", 0), "selected"] and not selection.loc[("proposed", "lstm", 2), "selected"]
+    assert selection.loc[("conventional", "lstm", 0), "selected"]  # a tie goes to the lower seed
+    assert selection.loc[("proposed", "lstm", 1), "validation_successes"] == 120
+    table1 = pd.concat([_rows({0: 1.0, 1: 0.0, 2: 1.0}, base=100000)])
+    chosen = selected_trials(table1, select_seeds(validation))
+    assert set(chosen["seed"]) == {1} and chosen["success"].sum() == 0  # Table I of the chosen seed, unseen by the choice
+    md = selection_markdown(select_seeds(validation))
+    assert "| proposed | lstm | 1 | 120/160 | **yes** |" in md
+
+
+def test_no_validation_trials():
+    assert select_seeds(pd.DataFrame()).empty
+    assert "validate" in selection_markdown(select_seeds(pd.DataFrame()))
