@@ -354,6 +354,8 @@ train:
   norm_high: 1.0
   joint_loss_weight: 1.0
   image_loss_weight: 0.1
+  key_step_weight: 0.0
+  key_step_quantile: 0.9
   val_dataset: test
   num_workers: 0
   num_threads: 1

@@ -166,3 +166,30 @@ def test_gripper_config_round_trip_and_errors():
         model_config_from_mapping({"gripper": {"mode": "binary"}}, "models.lstm").validate("models.lstm")
     with pytest.raises(ConfigError, match=r"models\.lstm\.gripper"):
         model_config_from_mapping({"gripper": {"close_above": 0.2, "open_below": 0.3}}, "models.lstm").validate("models.lstm")
+
+
+def test_key_steps_are_the_worst_extrapolated_steps():
+    from movgrasp.models.lightning_module import key_step_weights
+
+    # One joint: at rest, then a constant-speed ramp from step 5, stopping at step 12.
+    c = torch.zeros(1, 16, 1)
+    c[0, 5:13, 0] = torch.arange(1, 9, dtype=torch.float32)
+    c[0, 13:, 0] = 8.0
+    mask = torch.ones(1, 16, dtype=torch.bool)
+    w = key_step_weights(c, mask, 4.0, 0.8)
+    assert w.shape == (1, 16) and set(w.unique().tolist()) == {1.0, 5.0}
+    assert w[0, 5] == 5.0 and w[0, 13] == 5.0  # the onset and the stop
+    assert (w[0, 7:12] == 1.0).all() and (w[0, :2] == 1.0).all()  # steady motion; no second difference yet
+
+
+def test_key_step_weighting_changes_training_only_when_on(datasets_dir, tmp_path):
+    base = _train(datasets_dir, tmp_path / "a", PretrainConfig(), epochs=2)
+    weighted = train_model(
+        name="lstm", method="proposed", seed=0, model_cfg=tiny_model_config("lstm"),
+        train_cfg=TrainConfig(max_epochs=2, lr=0.01, checkpoint_every_n_epochs=1, key_step_weight=4.0),
+        trainer_cfg=TrainerConfig(), train_path=datasets_dir / "proposed.npz",
+        val_path=datasets_dir / "test.npz", out_dir=tmp_path / "b",
+    )
+    assert weighted["val_loss"] != base["val_loss"]
+    with pytest.raises(ConfigError, match=r"train\.key_step_quantile"):
+        train_config_from_mapping({"key_step_quantile": 1.0})

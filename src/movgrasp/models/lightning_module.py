@@ -96,6 +96,11 @@ class TrainConfig:
     norm_high: float = 1.0
     joint_loss_weight: float = 1.0
     image_loss_weight: float = 0.1  # next-frame loss weight (EIPL 0.1); used only when the model predicts images
+    # Key-step weighting (keyframe-focused imitation): training steps whose command the
+    # previous commands predict worst (largest second difference: reach onset, stops,
+    # closing) weigh 1 + key_step_weight in the joint loss; the rest 1. 0 = off (the paper).
+    key_step_weight: float = 0.0
+    key_step_quantile: float = 0.9  # steps above this quantile of the batch's second differences are key steps
     val_dataset: str = "test"  # validation set: data/datasets/<val_dataset>.npz
     num_workers: int = 0  # DataLoader workers; pinned because results differ between settings
     # torch CPU threads. Pinned: results differ in the last bits between thread counts,
@@ -124,12 +129,15 @@ class TrainConfig:
             "image_noise_bank": self.image_noise_bank,
             "joint_loss_weight": self.joint_loss_weight,
             "image_loss_weight": self.image_loss_weight,
+            "key_step_weight": self.key_step_weight,
             "num_workers": self.num_workers,
             "num_threads": self.num_threads,
         }
         for name, value in nonneg.items():
             if not value >= 0:
                 raise ConfigError(f"{k}.{name}: {value} must be >= 0")
+        if not 0.0 < self.key_step_quantile < 1.0:
+            raise ConfigError(f"{k}.key_step_quantile: {self.key_step_quantile} must lie in (0, 1)")
         if not 0.0 <= self.input_mixing <= 1.0:
             raise ConfigError(f"{k}.input_mixing: {self.input_mixing} must lie in [0, 1] (1 = sensor only)")
         if self.input_mixing_mode not in MIXING_MODES:
@@ -267,11 +275,35 @@ def fit_normalizer(ds: SequenceDataset, cfg: TrainConfig) -> JointNormalizer:
     return JointNormalizer.fit([ds.joints, ds.commands], [ds.mask, ds.mask], cfg.norm_low, cfg.norm_high)
 
 
-def masked_mse(prediction: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Mean squared error over the steps where ``mask`` is True: [B, T, ...] -> scalar."""
+def masked_mse(
+    prediction: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, step_weight: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Mean squared error over the steps where ``mask`` is True: [B, T, ...] -> scalar.
+
+    ``step_weight`` [B, T] weighs the steps (a weighted mean over the masked steps).
+    """
     per_step = (prediction - target).pow(2).flatten(2).mean(-1)  # [B, T]
     weight = mask.to(per_step.dtype)
+    if step_weight is not None:
+        weight = weight * step_weight
     return (per_step * weight).sum() / weight.sum().clamp_min(1.0)
+
+
+def key_step_weights(target: torch.Tensor, mask: torch.Tensor, weight: float, quantile: float) -> torch.Tensor:
+    """[B, T] weights: 1 + ``weight`` at the steps whose target the two before predict worst.
+
+    The surprise of step t is |c_t - 2 c_{t-1} + c_{t-2}| (the error of extrapolating the
+    previous two commands; normalised units, all joints); steps above the ``quantile`` of
+    the real steps' surprises are the key steps (reach onset, stops, the gripper closing).
+    """
+    second = torch.zeros(target.shape[:2], dtype=target.dtype, device=target.device)
+    second[:, 2:] = (target[:, 2:] - 2 * target[:, 1:-1] + target[:, :-2]).norm(dim=-1)
+    real = mask.clone()
+    real[:, :2] = False
+    if not real.any():
+        return torch.ones_like(second)
+    threshold = torch.quantile(second[real], quantile)
+    return 1.0 + weight * ((second > threshold) & real).to(target.dtype)
 
 
 # --------------------------------------------------------------------------- module
@@ -334,7 +366,10 @@ class MotionLightningModule(pl.LightningModule):
         out = self.model(features, joints, mixing=mixing, mixing_mode=cfg.input_mixing_mode)
         target = self._normalize(batch["commands"])  # commands[t]: the command after observing step t
         mask = batch["mask"]
-        joint_loss = masked_mse(out.joints, target, mask)
+        step_weight = None
+        if train and cfg.key_step_weight > 0:
+            step_weight = key_step_weights(target, mask, cfg.key_step_weight, cfg.key_step_quantile)
+        joint_loss = masked_mse(out.joints, target, mask, step_weight)
         result = {"joint_loss": joint_loss, "loss": cfg.joint_loss_weight * joint_loss}
         if out.images is not None:
             scale = self.model_cfg.image_scale
