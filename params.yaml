@@ -177,6 +177,7 @@ teach:
   max_retries: 60
   seed: 0
   source: sim
+  dart_noise_rad: 0.0
 augment:
   proposed:
     source: slow

@@ -11,3 +11,4 @@ manual_limit: null                 # keep only the first N manual demos (small c
 max_retries: 60                    # failed attempts are retaught; at 100 rpm, lane E the manual operator succeeds ~10-25 %
 seed: ${seed}                      # teaching seeds count up from here (evaluation seeds start at 100000)
 source: sim                        # sim: scripted operator in the twin; hardware: leader-follower teaching (robot=hardware)
+dart_noise_rad: 0.0                # DART: std [rad] of noise on the executed j1..j4 commands (the log keeps the clean ones); 0 = none (the paper)

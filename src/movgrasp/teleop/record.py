@@ -52,6 +52,12 @@ class TeachConfig:
     max_retries: int = 60
     seed: int = 0
     source: str = "sim"  # sim: the scripted operator in the twin; hardware: leader-follower on the real arm
+    # DART (Laskey et al. 2017): Gaussian noise of this std [rad] added to j1..j4 of the
+    # command the twin *executes*, while the log keeps the operator's own command. The
+    # operator then corrects from states off its path, so the demonstrations show how to
+    # recover from the errors a learned policy makes. 0 = none (the paper). Applied to
+    # both the slow and the manual set alike.
+    dart_noise_rad: float = 0.0
 
     def validate(self) -> "TeachConfig":
         if self.source not in TEACH_SOURCES:
@@ -78,6 +84,10 @@ class TeachConfig:
         for key in ("slow_dir", "manual_dir"):
             if not isinstance(getattr(self, key), str) or not getattr(self, key):
                 raise ConfigError(f"teach.{key} must be a folder path")
+        if isinstance(self.dart_noise_rad, bool) or not isinstance(self.dart_noise_rad, (int, float)) or not 0 <= self.dart_noise_rad <= 0.35:
+            raise ConfigError(f"teach.dart_noise_rad must be a number in [0, 0.35] rad, got {self.dart_noise_rad!r}")
+        if self.source == "hardware" and self.dart_noise_rad > 0:
+            raise ConfigError("teach.dart_noise_rad: noise injection is a twin-only option; set it to 0 with teach.source=hardware")
         return self
 
     @classmethod
@@ -120,9 +130,13 @@ def demo_plan(cfg: TeachConfig) -> dict[str, list[DemoSpec]]:
 
 def run_episode(
     env: ConveyorGraspEnv, operator: ScriptedOperator, *, lane: str, profile: BeltProfile, object_name: str,
-    delay_steps: int, seed: int,
+    delay_steps: int, seed: int, noise_rad: float = 0.0,
 ) -> tuple[Episode, dict[str, Any]]:
-    """One teleoperated episode: obs[t] read, command[t] sent (DESIGN.md log format)."""
+    """One teleoperated episode: obs[t] read, command[t] sent (DESIGN.md log format).
+
+    ``noise_rad`` > 0 executes command[t] plus seeded Gaussian noise on j1..j4 (DART);
+    the log keeps the operator's command.
+    """
     cfg = env.config
     obs, info = env.reset(seed=seed, options={"lane": lane, "profile": profile, "object": object_name,
                                               "release_delay_steps": int(delay_steps)})
@@ -131,12 +145,18 @@ def run_episode(
     images = np.empty((steps, cfg.image_height, cfg.image_width, 3), np.uint8)
     joints = np.empty((steps, 5), np.float32)
     commands = np.empty((steps, 5), np.float32)
+    noise = np.random.default_rng([int(seed), 0xDA27]) if noise_rad > 0 else None
     for t in range(steps):
         images[t] = obs["image"]
         joints[t] = obs["joints"]
         command = operator.act(obs, info)
         commands[t] = env.robot.clip(command)
-        obs, _, _, _, info = env.step(commands[t])
+        executed = commands[t]
+        if noise is not None:
+            executed = commands[t].copy()
+            executed[:4] += noise.normal(0.0, noise_rad, 4).astype(np.float32)
+            executed = env.robot.clip(executed)
+        obs, _, _, _, info = env.step(executed)
     timestamps = np.arange(steps, dtype=np.float64) * cfg.control_dt_s
     outcome = {"success": bool(info["is_success"]), "closed_at_s": operator.closed_at}
     return Episode(images=images, joints=joints, commands=commands, timestamps=timestamps, meta={}), outcome
@@ -149,7 +169,7 @@ def teach_demo(env, operator, spec: DemoSpec, cfg: TeachConfig, operator_cfg: Op
     for attempt in range(cfg.max_retries + 1):
         seed = base + attempt
         episode, outcome = run_episode(env, operator, lane=spec.lane, profile=profile, object_name=cfg.object,
-                                       delay_steps=spec.delay_steps, seed=seed)
+                                       delay_steps=spec.delay_steps, seed=seed, noise_rad=float(cfg.dart_noise_rad))
         if outcome["success"]:
             episode.meta = {
                 "source": "sim",
@@ -168,6 +188,8 @@ def teach_demo(env, operator, spec: DemoSpec, cfg: TeachConfig, operator_cfg: Op
                 "grasp_time_s": outcome["closed_at_s"],
                 "version": FORMAT_VERSION,
             }
+            if cfg.dart_noise_rad > 0:  # only then: logs taught without noise keep their bytes
+                episode.meta["dart_noise_rad"] = float(cfg.dart_noise_rad)
             return episode
     raise MovgraspError(
         f"teach: the {operator_cfg.name} operator failed demonstration {spec.file_name} "
