@@ -150,6 +150,29 @@ def test_rolled_ball_bounces_off_the_wall(env):
     assert max(vy) > 0.1 and min(vy) < -0.05
 
 
+@pytest.mark.parametrize("name", ["red_ball", "red_cylinder"])
+def test_object_let_go_beside_the_belt_rests_on_the_floor(env, name):
+    # Issue 16 item 6: an object dropped beside the belt used to tunnel through the 4 mm
+    # floor box at 2-6 m/s and end episodes at z = -73 m. Thrown down hard beside the far wall,
+    # it must come to rest on the floor's top face and stay there.
+    env.reset(seed=0, options={"lane": "C", "object": name})
+    _run(env, 4)  # released onto the belt
+    m, d = env.model, env.data
+    floor = m.geom("floor").id
+    floor_top = m.geom_pos[floor][2] + m.geom_size[floor][2]
+    q, v = env._obj_q, env._obj_v
+    d.qpos[q : q + 3] = [0.0, 0.40, 0.2]  # beside the belt (far wall at y = 0.267), over the floor
+    d.qvel[v : v + 6] = [0.0, 0.0, -6.0, 1.0, 2.0, 3.0]
+    infos = _run(env, 15)
+    z = [i["object_pos"][2] for i in infos]
+    end = infos[-1]
+    assert floor_top < min(z[5:]) and max(z[5:]) < floor_top + 0.05  # resting, not falling
+    assert abs(end["object_vel"][2]) < 1e-2 and not end["object_on_belt"]
+    if name == "red_ball":
+        assert z[-1] == pytest.approx(floor_top + env.object_spec.size[0], abs=1e-3)
+    assert int(d.warning.number.sum()) == 0
+
+
 def test_profiles_from_conditions_are_seeded():
     for name in CONDITIONS:
         a, b = BeltProfile.from_condition(name, 7), BeltProfile.from_condition(name, 7)

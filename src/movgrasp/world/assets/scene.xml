@@ -42,8 +42,13 @@
   <worldbody>
     <light name="top" pos="0.15 0 1.2" dir="0 0 -1" directional="true" castshadow="false"
            diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>
-    <!-- Floor: a box (a plane with a fine grid spacing triples the frame cost). -->
-    <geom name="floor" class="static" type="box" pos="0 0.1 -0.082" size="0.8 0.8 0.002"
+    <!-- Floor: a box (a plane with a fine grid spacing triples the frame cost). Contact bits
+         contype 1 / conaffinity 2: it touches objects (contype 2, conaffinity 1|2|4) only, never
+         the arm (contype 4, conaffinity 2) nor the other scenery. Its top is at z = -0.080 and it
+         is 0.1 m thick (it was 4 mm): an object let go above it reaches 2-6 m/s, i.e. 4-12 mm
+         per 2 ms step, and tunnelled through the thin box (past its mid-plane the contact
+         pushes it down) and fell out of the world. -->
+    <geom name="floor" class="static" type="box" pos="0 0.1 -0.130" size="0.8 0.8 0.050"
           material="floor" contype="1" conaffinity="2"/>
     <geom name="pedestal" type="box" pos="0 -0.017 -0.041" size="0.045 0.05 0.039"
           material="pedestal" contype="0" conaffinity="0"/>
