@@ -98,6 +98,53 @@ def test_defects_name_file_and_key(tmp_path, defect, key):
     assert "\n" not in message
 
 
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("lane", "Z"),
+        ("object", "red_teapot"),
+        ("belt_rpm", -50),
+        ("belt_rpm", 0),
+        ("belt_rpm", "75"),
+        ("fps", 0),
+        ("fps", -10.0),
+        ("belt_profile", {"kind": "sawtooth", "rpm": 50}),
+        ("belt_profile", "fixed-50"),
+    ],
+)
+def test_bad_meta_field_names_file_key_and_field(tmp_path, field, value):
+    arrays = arrays_of(make_episode())
+    meta = {"source": "sim", "lane": "A", "fps": 10, field: value}
+    arrays["meta"] = np.array(json.dumps(meta))
+    path = _write_raw(tmp_path / "bad.npz", arrays)
+    with pytest.raises(DataFormatError) as err:
+        read_episode(path)
+    message = str(err.value)
+    assert str(path) in message and "'meta'" in message and f"'{field}'" in message
+    assert "\n" not in message
+
+
+def test_good_and_absent_meta_fields_are_accepted(tmp_path):
+    full = {"source": "sim", "lane": "E", "object": "silver_can", "belt_rpm": 75, "fps": 10.0,
+            "belt_profile": {"kind": "step", "rpm_from": 50, "rpm_to": 100, "at_s": 3.0}}
+    hardware = {"source": "hardware", "lane": "B", "object": "red_cylinder", "seed": None, "fps": 1 / 0.1}
+    for k, meta in enumerate((full, hardware, {}, {"source": "hardware", "belt_rpm": 37.5})):
+        episode = make_episode()
+        episode.meta = meta
+        assert read_episode(write_episode(tmp_path / f"ok{k}.npz", episode)).meta == meta
+
+
+def test_meta_vocabulary_matches_the_twin():
+    from movgrasp.data import episode
+    from movgrasp.world.config import LANE_NAMES
+    from movgrasp.world.objects import OBJECTS
+    from movgrasp.world.profiles import KINDS
+
+    assert episode.META_LANES == LANE_NAMES
+    assert set(episode.META_OBJECTS) == set(OBJECTS)
+    assert episode.META_PROFILE_KINDS == KINDS
+
+
 def test_truncated_file(tmp_path):
     good = write_episode(tmp_path / "good.npz", make_episode())
     bad = tmp_path / "truncated.npz"

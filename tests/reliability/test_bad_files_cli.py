@@ -51,6 +51,15 @@ def test_augment_pickled_raw_log(tmp_path):
     assert snapshot(tmp_path) == before
 
 
+def test_augment_raw_log_with_unknown_lane(tmp_path):
+    logs = write_raw(tmp_path / "raw")
+    arrays = {k: getattr(make_episode(40), k) for k in ("images", "joints", "commands", "timestamps")}
+    np.savez(logs[0], meta=np.array('{"source": "sim", "lane": "Z", "fps": 10}'), **arrays)
+    done, before = _run(tmp_path, "augment")
+    assert_one_line_error(done, "augment", str(logs[0]), "'meta'", "'lane'")
+    assert snapshot(tmp_path) == before
+
+
 # --------------------------------------------------------------------------- checkpoints -> evaluate
 
 

@@ -39,6 +39,15 @@ MIN_STEPS = 2
 MAX_STEPS = 6000
 
 _KEYS = ("images", "joints", "commands", "timestamps", "meta")
+# Vocabulary of the meta fields the stages read. Copies of movgrasp.world.config.LANE_NAMES,
+# movgrasp.world.objects.OBJECTS and movgrasp.world.profiles.KINDS: importing any movgrasp.world
+# module runs movgrasp/world/__init__.py, which imports MuJoCo and Gymnasium, and the data
+# package stays free of them. tests/data/test_episode.py checks the copies against the twin.
+META_LANES = ("A", "B", "C", "D", "E")
+META_OBJECTS = (
+    "blue_container", "red_apple", "red_ball", "red_box", "red_cylinder", "red_cylinder_large", "silver_can",
+)
+META_PROFILE_KINDS = ("fixed", "step", "random", "piecewise")
 _DTYPES = {
     "images": np.dtype(np.uint8),
     "joints": np.dtype(np.float32),
@@ -102,7 +111,31 @@ class Episode:
             raise DataFormatError(f"{where}: key 'timestamps' is not strictly increasing")
         if not isinstance(self.meta, dict):
             raise DataFormatError(f"{where}: key 'meta' must be a JSON object")
+        check_meta(self.meta, where)
         return self
+
+
+def _positive_finite(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+
+
+def check_meta(meta: dict[str, Any], where: str) -> None:
+    """Check the meta fields the stages read, where present (hardware logs and minimal test
+    logs leave some out; ``None`` counts as absent); raise a one-line :class:`DataFormatError`."""
+
+    def bad(name: str, expected: str) -> DataFormatError:
+        return DataFormatError(f"{where}: key 'meta' field '{name}' is {meta[name]!r}; expected {expected}")
+
+    if meta.get("lane") is not None and meta["lane"] not in META_LANES:
+        raise bad("lane", f"one of {', '.join(META_LANES)}")
+    if meta.get("object") is not None and meta["object"] not in META_OBJECTS:
+        raise bad("object", f"one of {', '.join(META_OBJECTS)}")
+    for name in ("belt_rpm", "fps"):
+        if meta.get(name) is not None and not _positive_finite(meta[name]):
+            raise bad(name, "a finite number > 0")
+    profile = meta.get("belt_profile")
+    if profile is not None and not (isinstance(profile, dict) and profile.get("kind") in META_PROFILE_KINDS):
+        raise bad("belt_profile", f"a mapping whose 'kind' is one of {', '.join(META_PROFILE_KINDS)}")
 
 
 def write_episode(path: str | Path, episode: Episode) -> Path:

@@ -31,7 +31,7 @@ from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
 
-from movgrasp.data.episode import Episode, write_episode
+from movgrasp.data.episode import META_LANES, META_OBJECTS, Episode, write_episode
 from movgrasp.errors import ConfigError, HardwareError
 from movgrasp.robot.dynamixel.bus import BusConfig, DynamixelBus
 from movgrasp.robot.dynamixel.calibration import JOINT_NAMES, CalibratedArm, Calibration
@@ -175,6 +175,11 @@ class RecordConfig:
             raise ConfigError("record.episode_steps must be >= 2, record.period_s and record.watchdog_s > 0")
         if not self.lanes:
             raise ConfigError("record.lanes is empty: list one lane per episode, e.g. [A, C, E]")
+        # Checked here too, before any recording: write_episode refuses them in meta afterwards.
+        if any(lane not in META_LANES for lane in self.lanes):
+            raise ConfigError(f"record.lanes must each be one of {list(META_LANES)}, got {list(self.lanes)}")
+        if self.object not in META_OBJECTS:
+            raise ConfigError(f"record.object must be one of {list(META_OBJECTS)}, got {self.object!r}")
         if self.conditions and len(self.conditions) != len(self.lanes):
             raise ConfigError(f"record.conditions must be empty or list one condition per lane ({len(self.lanes)}), "
                               f"got {list(self.conditions)}")
