@@ -63,6 +63,35 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
         raise
 
 
+@contextlib.contextmanager
+def atomic_dirs(*paths: str | os.PathLike) -> Iterator[list[Path]]:
+    """Like :func:`atomic_dir` for several folders replaced together: yield one temporary
+    folder beside each path; only once the block has finished for all of them are they
+    swapped in, one right after the other (an exception or a kill while any is being
+    filled leaves every path as it was). The swap itself is two renames per path, not one:
+    a kill within those microseconds can still leave a mix, never a half-written folder."""
+    targets = [Path(p) for p in paths]
+    tmps: list[Path] = []
+    try:
+        for target in targets:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            tmps.append(Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.")))
+        yield list(tmps)
+    except BaseException:
+        for tmp in tmps:
+            shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    olds: list[Path] = []
+    for target, tmp in zip(targets, tmps):
+        if target.exists():
+            old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.old."))
+            os.replace(target, old / "x")
+            olds.append(old)
+        os.replace(tmp, target)
+    for old in olds:
+        shutil.rmtree(old, ignore_errors=True)
+
+
 def save_npz(path: str | os.PathLike, compress: bool = False, **arrays: np.ndarray) -> None:
     """Write ``arrays`` to an ``.npz`` atomically. Object arrays are refused (no pickles)."""
     for key, value in arrays.items():

@@ -160,3 +160,30 @@ def test_killed_augment_leaves_no_half_written_dataset(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     assert {name: sha256(out / name) for name in OUTPUTS} == expected
     del DataFormatError
+
+
+def test_killed_teach_between_the_sets_leaves_both_old_sets(tmp_path):
+    # Issue 16 item 4: killed once the manual set has its first file (the slow set fully
+    # taught), teach must not leave a new slow/ beside the old manual/.
+    root = tmp_path / "killed"
+    raw = root / "raw"
+    for set_name in ("slow", "manual"):
+        (raw / set_name).mkdir(parents=True)
+        (raw / set_name / "old.npz").write_bytes(b"earlier " + set_name.encode())
+    overrides = ("teach.slow_lanes=[C]", "teach.manual_limit=3")
+    proc = subprocess.Popen(stage_cmd("teach", *scratch_paths(root), *overrides), cwd=root, env=stage_env(),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+    def manual_started() -> bool:
+        return any(p.suffix == ".npz" and not p.name.startswith(".")
+                   for d in raw.glob(".manual.*") if d.is_dir() for p in d.iterdir())
+
+    _wait_then_kill(proc, manual_started, signal.SIGKILL, timeout=120.0)
+    for set_name in ("slow", "manual"):
+        assert [p.name for p in (raw / set_name).iterdir()] == ["old.npz"]
+        assert (raw / set_name / "old.npz").read_bytes() == b"earlier " + set_name.encode()
+    assert all(p.name.startswith(".") for p in raw.iterdir() if p.name not in ("slow", "manual"))
+    done = run_stage_cli("teach", root, *scratch_paths(root), *overrides, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert [p.name for p in (raw / "slow").iterdir()] == ["slow_00_C_050rpm_d00.npz"]
+    assert len(list((raw / "manual").iterdir())) == 3

@@ -120,6 +120,31 @@ def test_teach_is_deterministic_and_round_trips(tmp_path):
     assert ep.commands[0, 4] > 0 and ep.commands[-1, 4] < 0
 
 
+def test_teach_failing_in_the_second_set_leaves_both_sets_as_they_were(tmp_path, monkeypatch):
+    # Issue 16 item 4: both sets are staged and swapped in together, never a new slow/ beside an old manual/.
+    import movgrasp.teleop.record as record
+
+    cfg = _small_teach(tmp_path, "raw")
+    for set_name in ("slow", "manual"):
+        (tmp_path / "raw" / set_name).mkdir(parents=True)
+        (tmp_path / "raw" / set_name / "old.npz").write_bytes(b"earlier " + set_name.encode())
+    real = record.teach_demo
+
+    def failing(env, operator, spec, *args):
+        if spec.set_name == "manual":
+            raise RuntimeError("operator gave up")
+        return real(env, operator, spec, *args)
+
+    monkeypatch.setattr(record, "teach_demo", failing)
+    ops = {"careful": _operator("careful"), "manual": _operator("manual")}
+    with pytest.raises(RuntimeError, match="gave up"):
+        teach(cfg, WorldConfig(), ops, root=tmp_path)
+    for set_name in ("slow", "manual"):
+        assert [p.name for p in (tmp_path / "raw" / set_name).iterdir()] == ["old.npz"]
+        assert (tmp_path / "raw" / set_name / "old.npz").read_bytes() == b"earlier " + set_name.encode()
+    assert sorted(p.name for p in (tmp_path / "raw").iterdir()) == ["manual", "slow"]  # no temporaries left
+
+
 def test_demo_plan_matches_paper():
     plan = demo_plan(TeachConfig())
     assert [(d.lane, d.rpm) for d in plan["slow"]] == [("A", 50.0), ("C", 50.0), ("E", 50.0)]

@@ -305,13 +305,13 @@ def teach_on_hardware(teach_cfg, hardware, keys: KeyInput | None = None, root: s
     :func:`record_episodes` and ``robot.record``'s timing into ``<root>/teach.slow_dir`` and
     ``<root>/teach.manual_dir``, named ``<set>_<index>_<lane>_<condition>.npz``.
 
-    Each folder is replaced whole once every episode of its set is recorded; a set the
-    operator quits (``q``) stops the stage with an error and leaves its folder as it was.
+    Both folders are replaced whole, together, once every episode of both sets is recorded;
+    a set the operator quits (``q``) stops the stage with an error and leaves both as they were.
     """
     import dataclasses
 
     from movgrasp.errors import MovgraspError
-    from movgrasp.io import atomic_dir
+    from movgrasp.io import atomic_dirs
     from movgrasp.robot.camera import Camera
     from movgrasp.robot.dynamixel.follower import DynamixelFollower
     from movgrasp.teleop.record import demo_plan
@@ -321,11 +321,13 @@ def teach_on_hardware(teach_cfg, hardware, keys: KeyInput | None = None, root: s
     leader = DynamixelLeader(hardware.leader)
     follower = DynamixelFollower(hardware.follower, camera=Camera(hardware.camera))
     written: dict[str, list[Path]] = {}
-    for set_name, folder in (("slow", teach_cfg.slow_dir), ("manual", teach_cfg.manual_dir)):
-        specs = plan[set_name]
-        target = Path(root) / folder
-        files: list[Path] = []
-        with atomic_dir(target) as tmp:
+    sets = (("slow", teach_cfg.slow_dir), ("manual", teach_cfg.manual_dir))
+    # Both sets are staged and swapped in together (a failed or quit second set leaves both as they were).
+    with atomic_dirs(*(Path(root) / folder for _, folder in sets)) as tmps:
+        for (set_name, folder), tmp in zip(sets, tmps):
+            specs = plan[set_name]
+            target = Path(root) / folder
+            files: list[Path] = []
             if specs:
                 config = dataclasses.replace(
                     hardware.record, out_dir=str(tmp), lanes=tuple(s.lane for s in specs),
@@ -336,7 +338,8 @@ def teach_on_hardware(teach_cfg, hardware, keys: KeyInput | None = None, root: s
                 if len(files) != len(specs):
                     raise MovgraspError(
                         f"teach: {len(files)} of {len(specs)} {set_name} demonstrations were recorded; {target} "
-                        f"is left as it was (record every episode of the set, or shorten {SET_LENGTH_KEYS[set_name]})"
+                        f"is left as it was, as is the other set's folder (record every episode of the set, "
+                        f"or shorten {SET_LENGTH_KEYS[set_name]})"
                     )
-        written[set_name] = [target / f.name for f in files]
+            written[set_name] = [target / f.name for f in files]
     return written

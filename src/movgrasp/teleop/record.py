@@ -22,7 +22,7 @@ import numpy as np
 
 from movgrasp.data.episode import Episode, write_episode
 from movgrasp.errors import ConfigError, MovgraspError
-from movgrasp.io import atomic_dir
+from movgrasp.io import atomic_dirs
 from movgrasp.teleop.operator import OperatorConfig, ScriptedOperator
 from movgrasp.world.config import LANE_NAMES, WorldConfig
 from movgrasp.world.env import ConveyorGraspEnv
@@ -206,7 +206,8 @@ def teach(
 ) -> dict[str, list[Path]]:
     """Teach the ``slow`` (careful operator) and ``manual`` (manual operator) sets.
 
-    Each set's folder is replaced whole and atomically (stale files never survive).
+    Both folders are replaced whole, together, once both sets are taught (stale files never
+    survive; a failure or kill before then leaves both as they were).
     """
     cfg.validate()
     world.validate()
@@ -217,20 +218,23 @@ def teach(
     plan = demo_plan(cfg)
     env = ConveyorGraspEnv(world)
     written: dict[str, list[Path]] = {}
+    sets = (("slow", cfg.slow_dir, "careful"), ("manual", cfg.manual_dir, "manual"))
     try:
-        for set_name, folder, op_name in (("slow", cfg.slow_dir, "careful"), ("manual", cfg.manual_dir, "manual")):
-            op_cfg = operators[op_name]
-            operator = ScriptedOperator.for_env(env, op_cfg)
-            target = Path(root) / folder
-            specs = plan[set_name]
-            iterator = progress(specs) if progress else specs
-            paths = []
-            with atomic_dir(target) as tmp:
+        # Both sets are staged first and swapped in together: a failure or kill while
+        # teaching the second set leaves the old slow/ and manual/ as they were.
+        with atomic_dirs(*(Path(root) / folder for _, folder, _ in sets)) as tmps:
+            for (set_name, folder, op_name), tmp in zip(sets, tmps):
+                op_cfg = operators[op_name]
+                operator = ScriptedOperator.for_env(env, op_cfg)
+                target = Path(root) / folder
+                specs = plan[set_name]
+                iterator = progress(specs) if progress else specs
+                paths = []
                 for spec in iterator:
                     episode = teach_demo(env, operator, spec, cfg, op_cfg)
                     write_episode(Path(tmp) / spec.file_name, episode)
                     paths.append(target / spec.file_name)
-            written[set_name] = paths
+                written[set_name] = paths
     finally:
         env.close()
     return written
