@@ -205,6 +205,7 @@ stages:
       - src/movgrasp/analysis/__init__.py
       - src/movgrasp/analysis/ablations.py
       - src/movgrasp/analysis/fidelity.py
+      - src/movgrasp/analysis/selection.py
       - src/movgrasp/analysis/figures.py
       - src/movgrasp/analysis/pca.py
       - src/movgrasp/analysis/report.py
