@@ -30,14 +30,14 @@ def test_every_experiment_composes_with_runs(experiment):
 
 
 def test_dvc_yaml_stages_match_runs():
-    """Every run becomes one train and one evaluate stage, chained into report."""
+    """Every run becomes one train, one evaluate and one validate stage, chained into report."""
     cfg = yaml.safe_load((ROOT / "params.yaml").read_text())
     out = subprocess.run(
         [str(Path(sys.executable).with_name("dvc")), "stage", "list", "--name-only"],
         cwd=ROOT, capture_output=True, text=True, check=True,
     ).stdout.split()
-    expected = {"teach", "augment", "report"}
-    expected |= {f"train@{name}" for name in cfg["runs"]} | {f"evaluate@{name}" for name in cfg["runs"]}
+    expected = {"teach", "augment", "replay", "report"}
+    expected |= {f"{stage}@{name}" for stage in ("train", "evaluate", "validate") for name in cfg["runs"]}
     assert set(out) == expected
 
 

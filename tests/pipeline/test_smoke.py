@@ -55,7 +55,8 @@ def test_every_declared_output_exists_and_is_well_formed(pipeline):
     params = yaml.safe_load((repo / "params.yaml").read_text())
     lock = yaml.safe_load((repo / "dvc.lock").read_text())
     runs = params["runs"]
-    assert set(lock["stages"]) == {"teach", "augment", "replay", "report"} | {f"{s}@{r}" for s in ("train", "evaluate") for r in runs}
+    assert set(lock["stages"]) == {"teach", "augment", "replay", "report"} | {
+        f"{s}@{r}" for s in ("train", "evaluate", "validate") for r in runs}
     for name, stage in lock["stages"].items():
         for out in stage.get("outs", []):
             assert (repo / out["path"]).exists(), f"{name}: declared output {out['path']} missing"
