@@ -226,9 +226,9 @@ models:
       kernel_size: 3
       negative_slope: 0.01
       num_keypoints: 8
-      temperature: 0.0001
+      temperature: 0.05
       feature_dim: 10
-      colour: rgb
+      colour: opponent
     hidden_dim: 50
     mlp_dims:
     - 100
@@ -240,7 +240,7 @@ models:
     predict_image: false
     image_scale: 4
     gripper:
-      mode: continuous
+      mode: hysteresis
       close_above: 0.7
       open_below: 0.3
   gru:
@@ -258,9 +258,9 @@ models:
       kernel_size: 3
       negative_slope: 0.01
       num_keypoints: 8
-      temperature: 0.0001
+      temperature: 0.05
       feature_dim: 10
-      colour: rgb
+      colour: opponent
     hidden_dim: 50
     mlp_dims:
     - 100
@@ -272,7 +272,7 @@ models:
     predict_image: false
     image_scale: 4
     gripper:
-      mode: continuous
+      mode: hysteresis
       close_above: 0.7
       open_below: 0.3
   ffn:
@@ -290,9 +290,9 @@ models:
       kernel_size: 3
       negative_slope: 0.01
       num_keypoints: 8
-      temperature: 0.0001
+      temperature: 0.05
       feature_dim: 10
-      colour: rgb
+      colour: opponent
     hidden_dim: 50
     mlp_dims:
     - 100
@@ -304,7 +304,7 @@ models:
     predict_image: false
     image_scale: 4
     gripper:
-      mode: continuous
+      mode: hysteresis
       close_above: 0.7
       open_below: 0.3
   tdnn:
@@ -322,9 +322,9 @@ models:
       kernel_size: 3
       negative_slope: 0.01
       num_keypoints: 8
-      temperature: 0.0001
+      temperature: 0.05
       feature_dim: 10
-      colour: rgb
+      colour: opponent
     hidden_dim: 50
     mlp_dims:
     - 100
@@ -336,7 +336,7 @@ models:
     predict_image: false
     image_scale: 4
     gripper:
-      mode: continuous
+      mode: hysteresis
       close_above: 0.7
       open_below: 0.3
 train:
@@ -361,7 +361,7 @@ train:
   num_workers: 0
   num_threads: 1
   pretrain:
-    steps: 0
+    steps: 300
     batch_size: 64
     lr: 0.001
     shift_px: 4

@@ -9,6 +9,8 @@ teach:
   manual_limit: 3          # 3 of the 27 manual demonstrations
 train:
   max_epochs: 8
+  pretrain:
+    steps: 20              # the encoder pre-training path, briefly
   checkpoint_every_n_epochs: 1
   per_method:
     conventional:
