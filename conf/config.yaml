@@ -18,6 +18,7 @@ defaults:
   - validation: default
   - report: default
   - robot: sim
+  - design: project
   - experiment: paper
   - override hydra/launcher: joblib
 

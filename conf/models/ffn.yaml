@@ -7,9 +7,9 @@ encoder:
   kernel_size: 3
   negative_slope: 0.01    # LeakyReLU slope
   num_keypoints: 8        # keypoint: attention maps; f_t has 2 x num_keypoints coordinates
-  temperature: 0.05       # keypoint: spatial-softmax temperature. This project; EIPL SARNN: 1e-4 (hard arg-max: points stay where they start)
+  temperature: 0.0001     # keypoint: spatial-softmax temperature (EIPL SARNN default)
   feature_dim: 10         # cnn: size of f_t (EIPL CNNRNN)
-  colour: opponent        # rgb | opponent (each pixel minus its channel mean: colour without brightness). This project; the paper: rgb
+  colour: rgb             # rgb | opponent (each pixel minus its channel mean: colour without brightness)
 hidden_dim: 50          # size of the pre_output layer the PCA reads (Fig. 7a red box)
 mlp_dims: [100]         # ffn/tdnn: hidden layers before pre_output (unused by lstm/gru)
 negative_slope: 0.01    # LeakyReLU slope of the ffn/tdnn layers
@@ -20,6 +20,6 @@ image_channels: 3
 predict_image: false    # also predict the next frame (EIPL-style image loss); off in the paper
 image_scale: 4          # the predicted next frame is average-pooled by this factor
 gripper:                # how the run-time policy sends the predicted gripper command
-  mode: hysteresis      # continuous (as predicted: the paper) | hysteresis (switched open/closed: this project)
+  mode: continuous      # continuous (as predicted: the paper) | hysteresis (switched open/closed)
   close_above: 0.7      # hysteresis: close past this fraction of the open -> closed range (EIPL robosuite)
   open_below: 0.3       # hysteresis: open again below this fraction

@@ -22,7 +22,7 @@ num_threads: 1           # torch CPU threads, pinned (bits differ between counts
 # Encoder pre-training (movgrasp.models.pretrain): the image encoder first learned as an
 # autoencoder of the training frames (EIPL's two-stage CAE-RNN); steps 0 = end to end (the paper).
 pretrain:
-  steps: 300             # Adam steps of the autoencoder stage. This project; 0 = end to end (the paper)
+  steps: 0               # Adam steps of the autoencoder stage
   batch_size: 64         # frames per step
   lr: 0.001
   shift_px: 4            # random shift of each frame by up to this many pixels (DrQ-v2 / robomimic)

@@ -115,14 +115,15 @@ def test_second_repro_does_nothing(pipeline):
     assert "up to date" in status
 
 
-def test_changing_trial_count_reruns_only_evaluate_and_report(pipeline):
+def test_changing_trial_count_reruns_only_evaluate_validate_and_report(pipeline):
     repo, _ = pipeline
     params = yaml.safe_load((repo / "params.yaml").read_text())
     trials = params["eval"]["tasks"]["table1"]["trials"]
     _run([sys.executable, "-m", "movgrasp.compose", "experiment=ci", f"eval.tasks.table1.trials={trials + 1}"], repo)
     try:
         _, output = repro(repo)
-        expected = {"report"} | {f"evaluate@{run}" for run in params["runs"]}
+        # the validation trials use the same eval settings on other trial seeds
+        expected = {"report"} | {f"{stage}@{run}" for stage in ("evaluate", "validate") for run in params["runs"]}
         assert _ran_stages(output) == expected, output
     finally:
         _run([sys.executable, "-m", "movgrasp.compose", "experiment=ci"], repo)

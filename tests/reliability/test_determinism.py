@@ -48,7 +48,8 @@ def test_two_clean_runs_give_identical_bytes(two_runs):
     a, b = (_out_hashes(r) for r in two_runs)
     assert a.keys() == b.keys()
     compared = [p for p in a if p.startswith(BYTE_EXACT) or p.endswith("/trials.csv")]
-    assert {"data/raw", "data/datasets"} <= set(compared) and sum(p.endswith("trials.csv") for p in compared) == 3
+    # 3 runs' Table I trials and their validation trials
+    assert {"data/raw", "data/datasets"} <= set(compared) and sum(p.endswith("trials.csv") for p in compared) == 6
     differ = sorted(p for p in compared if a[p] != b[p])
     assert not differ, f"outputs differ between two clean runs: {differ}"
     checkpoints = sorted(p for p in a if p.endswith(".ckpt"))
