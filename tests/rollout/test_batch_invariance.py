@@ -16,9 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import options
 
-from movgrasp.rollout.evaluate import RunInfo, eval_config_from_mapping, evaluate_policy, load_policy, make_sim_env
+from movgrasp.rollout.evaluate import (
+    EventConfig, RunInfo, eval_config_from_mapping, evaluate_policy, load_policy, make_sim_env, sim_reset_options,
+)
 from movgrasp.rollout.grid import build_trials
 from movgrasp.rollout.loop import LoopConfig, TrialLog
 from movgrasp.rollout.vector import TrialJob, VectorConfig, make_batches, run_batches
@@ -69,7 +70,10 @@ def log_digests(logs: list[TrialLog]) -> list[str]:
 
 def test_every_logged_bit_is_the_same_in_every_batch_layout(tiny_checkpoint, world):
     trials = build_trials(eval_config_from_mapping(_eval_conf(1, 0)).grid)
-    jobs = [TrialJob(t.trial_seed, options(t, world), t.episode_steps, {"task": t.task}) for t in trials]
+    # (This module is imported by the spawned workers, which unpickle log_digests: it imports
+    # nothing from a conftest, whose name the workers' sys.path may resolve to another one.)
+    jobs = [TrialJob(t.trial_seed, sim_reset_options(t, world, EventConfig()), t.episode_steps, {"task": t.task})
+            for t in trials]
     policy_factory = functools.partial(load_policy, str(tiny_checkpoint))
     env_factory = functools.partial(make_sim_env, world)
 
