@@ -243,6 +243,7 @@ models:
       mode: hysteresis
       close_above: 0.7
       open_below: 0.3
+    feature_velocity: 0.0
   gru:
     kind: gru
     encoder:
@@ -275,6 +276,7 @@ models:
       mode: hysteresis
       close_above: 0.7
       open_below: 0.3
+    feature_velocity: 0.0
   ffn:
     kind: ffn
     encoder:
@@ -307,6 +309,7 @@ models:
       mode: hysteresis
       close_above: 0.7
       open_below: 0.3
+    feature_velocity: 0.0
   tdnn:
     kind: tdnn
     encoder:
@@ -339,6 +342,7 @@ models:
       mode: hysteresis
       close_above: 0.7
       open_below: 0.3
+    feature_velocity: 0.0
 train:
   max_epochs: 600
   lr: 0.001

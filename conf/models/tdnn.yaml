@@ -23,3 +23,4 @@ gripper:                # how the run-time policy sends the predicted gripper co
   mode: continuous      # continuous (as predicted: the paper) | hysteresis (switched open/closed)
   close_above: 0.7      # hysteresis: close past this fraction of the open -> closed range (EIPL robosuite)
   open_below: 0.3       # hysteresis: open again below this fraction
+feature_velocity: 0.0   # lstm/gru: also feed g * (f_t - f_{t-1}), the image velocity (0 = off: the paper)

@@ -50,11 +50,13 @@ def test_next_image_head_shape():
     assert out.images.shape == (2, 5, 3, 16, 32)
 
 
-@pytest.mark.parametrize("kind", MODEL_KINDS)
-def test_step_equals_sequence(kind):
+@pytest.mark.parametrize(
+    "kind,velocity", [(kind, 0.0) for kind in MODEL_KINDS] + [("lstm", 5.0), ("gru", 5.0)]
+)
+def test_step_equals_sequence(kind, velocity):
     """Running step by step with the carry gives the whole-sequence forward."""
     torch.manual_seed(1)
-    model = build_model(tiny_model_config(kind)).eval()
+    model = build_model(dataclasses.replace(tiny_model_config(kind), feature_velocity=velocity)).eval()
     features, joints = torch.rand(2, 9, 8), torch.rand(2, 9, 5)
     with torch.no_grad():
         whole = model(features, joints)
@@ -77,6 +79,30 @@ def test_mixing_one_is_sensor_only_and_zero_ignores_sensor():
         other = joints.clone()
         other[:, 1:] = 5.0  # from t = 1 the sensor is ignored entirely at p = 0
         torch.testing.assert_close(a, model(features, other, mixing=0.0).joints)
+
+
+def test_feature_velocity_sees_the_change_of_features():
+    """g > 0 widens the recurrent input by f_t - f_{t-1}; a still scene leaves its inputs at zero."""
+    torch.manual_seed(3)
+    cfg = tiny_model_config("lstm")
+    plain, moving = build_model(cfg), build_model(dataclasses.replace(cfg, feature_velocity=10.0))
+    assert moving.rnn.input_size == plain.rnn.input_size + plain.feature_dim
+    features, joints = torch.rand(1, 1, 8).expand(2, 6, 8).clone(), torch.rand(2, 6, 5)
+    with torch.no_grad():
+        still = moving(features, joints).joints
+        moving.rnn.weight_ih_l0[:, plain.rnn.input_size :] = 0.0  # drop the velocity inputs' weights
+        torch.testing.assert_close(moving(features, joints).joints, still)  # they were zero
+        features[:, 3:] += 0.1  # the object moves at t = 3
+        moved = moving(features, joints).joints
+    assert not torch.allclose(moved, still)
+
+
+def test_feature_velocity_is_for_recurrent_models_only():
+    for kind in ("ffn", "tdnn"):
+        with pytest.raises(ConfigError, match=rf"models.x.feature_velocity: 2.0 applies to lstm and gru only"):
+            model_config_from_mapping({"kind": kind, "feature_velocity": 2.0}, "models.x")
+    with pytest.raises(ConfigError, match=r"models.x.feature_velocity: -1.0 must be >= 0"):
+        model_config_from_mapping({"feature_velocity": -1.0}, "models.x")
 
 
 def test_unknown_model_kind_and_keys():

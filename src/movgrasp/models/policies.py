@@ -13,6 +13,11 @@ joint units; :class:`movgrasp.models.policy.Policy` converts to and from real un
 ``tdnn``  the paper's proposed fix for that baseline (section V, after Noda et al. 2014):
           the same feed-forward net fed f_{t-1} ⊕ f_t ⊕ a_t (at t = 0, f_{-1} = f_0).
 
+``feature_velocity`` g > 0 (lstm, gru; off in the paper) also feeds the recurrent layer
+the scaled feature change g (f_t - f_{t-1}) (zero at t = 0): the object's image velocity
+as an input, where otherwise the layer must difference its own inputs to tell the belt
+speed (the paper's section V remark that one image cannot tell speed).
+
 Each model exposes its internal state at every step (LSTM h, GRU h, or the
 ``pre_output`` activation), which the PCA analysis and ``Policy.state`` read.
 
@@ -82,6 +87,7 @@ class ModelConfig:
     predict_image: bool = False  # also predict the next frame (EIPL-style image loss); off in the paper config
     image_scale: int = 4  # the predicted next frame is the real one average-pooled by this factor
     gripper: GripperConfig = field(default_factory=GripperConfig)  # how the run-time policy sends the gripper command
+    feature_velocity: float = 0.0  # lstm/gru: also feed g * (f_t - f_{t-1}); 0 = the paper's f_t ⊕ a_t only
 
     def validate(self, key: str = "model") -> None:
         """Raise :class:`ConfigError` naming ``key`` on a value outside its allowed range."""
@@ -92,6 +98,13 @@ class ModelConfig:
         for name in ("hidden_dim", "joint_dim", "image_height", "image_width", "image_channels", "image_scale"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{key}.{name}: {getattr(self, name)} must be >= 1")
+        if self.feature_velocity < 0.0:
+            raise ConfigError(f"{key}.feature_velocity: {self.feature_velocity} must be >= 0 (0 = off)")
+        if self.feature_velocity > 0.0 and self.kind not in ("lstm", "gru"):
+            raise ConfigError(
+                f"{key}.feature_velocity: {self.feature_velocity} applies to lstm and gru only "
+                f"(a {self.kind} {'sees f_t-1 already' if self.kind == 'tdnn' else 'is the one-frame baseline'}); set it to 0"
+            )
         if any(int(d) < 1 for d in self.mlp_dims):
             raise ConfigError(f"{key}.mlp_dims: {list(self.mlp_dims)} must be positive integers")
         if self.predict_image and (self.image_height % self.image_scale or self.image_width % self.image_scale):
@@ -268,35 +281,46 @@ class MotionModel(nn.Module):
 
 
 class RecurrentModel(MotionModel):
-    """f_t ⊕ a_t -> recurrent layer (hidden ``hidden_dim``) -> linear -> â_{t+1}."""
+    """f_t ⊕ a_t (⊕ g (f_t - f_{t-1})) -> recurrent layer (hidden ``hidden_dim``) -> linear -> â_{t+1}."""
 
     rnn_class: type[nn.RNNBase] = nn.LSTM
 
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__(cfg)
-        self.rnn = self.rnn_class(self.feature_dim + cfg.joint_dim, cfg.hidden_dim, batch_first=True)
+        self.velocity_gain = float(cfg.feature_velocity)
+        width = self.feature_dim * (2 if self.velocity_gain > 0.0 else 1) + cfg.joint_dim
+        self.rnn = self.rnn_class(width, cfg.hidden_dim, batch_first=True)
         self.head = nn.Linear(cfg.hidden_dim, cfg.joint_dim)
 
+    def _inputs(self, features: torch.Tensor, previous: torch.Tensor, joints: torch.Tensor) -> torch.Tensor:
+        """[..., E] f_t, [..., E] f_{t-1}, [..., J] a_t -> the recurrent layer's input."""
+        if self.velocity_gain > 0.0:
+            return torch.cat((features, joints, self.velocity_gain * (features - previous)), dim=-1)
+        return torch.cat((features, joints), dim=-1)
+
     def forward_parallel(self, features, joints):
-        hidden, _ = self.rnn(torch.cat((features, joints), dim=-1))  # [B, T, D]
+        previous = torch.cat((features[:, :1], features[:, :-1]), dim=1)  # [B, T, E] f_{t-1}, f_{-1} = f_0
+        hidden, _ = self.rnn(self._inputs(features, previous, joints))  # [B, T, D]
         return self.head(hidden), hidden
 
     def step(self, feature, joint, carry=None):
         # One step with the recurrent layer's own weights through the fused cell
         # (torch.lstm_cell / gru_cell): the same function as the sequence call, with
         # far less per-call overhead (this loop also runs in training with feedback).
-        x = torch.cat((feature, joint), dim=-1)  # [B, E + J]
-        if carry is None:
+        # carry = (recurrent state, f_{t-1}).
+        rnn_carry, previous = (None, feature) if carry is None else carry
+        x = self._inputs(feature, previous, joint)  # [B, E (+ E) + J]
+        if rnn_carry is None:
             zeros = x.new_zeros(x.shape[0], self.state_dim)
-            carry = (zeros, zeros) if self.kind == "lstm" else zeros
+            rnn_carry = (zeros, zeros) if self.kind == "lstm" else zeros
         r = self.rnn
         if self.kind == "lstm":
-            hidden, cell = torch.lstm_cell(x, carry, r.weight_ih_l0, r.weight_hh_l0, r.bias_ih_l0, r.bias_hh_l0)
-            carry = (hidden, cell)  # ([B, D], [B, D])
+            hidden, cell = torch.lstm_cell(x, rnn_carry, r.weight_ih_l0, r.weight_hh_l0, r.bias_ih_l0, r.bias_hh_l0)
+            rnn_carry = (hidden, cell)  # ([B, D], [B, D])
         else:
-            hidden = torch.gru_cell(x, carry, r.weight_ih_l0, r.weight_hh_l0, r.bias_ih_l0, r.bias_hh_l0)
-            carry = hidden  # [B, D]
-        return self.head(hidden), hidden, carry
+            hidden = torch.gru_cell(x, rnn_carry, r.weight_ih_l0, r.weight_hh_l0, r.bias_ih_l0, r.bias_hh_l0)
+            rnn_carry = hidden  # [B, D]
+        return self.head(hidden), hidden, (rnn_carry, feature)
 
 
 class LSTMModel(RecurrentModel):
