@@ -11,11 +11,13 @@ export PYTHONHASHSEED := 0
 
 setup: $(STAMP)
 
-$(STAMP): requirements.lock pyproject.toml
+$(STAMP): requirements.lock requirements-extras.lock pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet torch==2.13.0
 	$(BIN)/pip install --quiet -r requirements.lock
+	# The lerobot and rerun extras, so their tests run here and in CI (why --no-deps: see the file).
+	$(BIN)/pip install --quiet --no-deps -r requirements-extras.lock
 	$(BIN)/pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
