@@ -142,7 +142,11 @@ stages:
         - src/movgrasp/stage.py
         - src/movgrasp/errors.py
         - src/movgrasp/io.py
+        - src/movgrasp/extras.py
         - src/movgrasp/rollout
+        - src/movgrasp/analysis/__init__.py
+        - src/movgrasp/analysis/attention.py
+        - src/movgrasp/analysis/rerun.py
         - src/movgrasp/world/__init__.py
         - src/movgrasp/world/config.py
         - src/movgrasp/world/env.py

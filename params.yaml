@@ -420,6 +420,7 @@ eval:
   record_images: true
   video_format: gif
   video_fps: 10
+  record: none
   labels:
     reach_radius: 0.05
     align_tolerance: 0.015

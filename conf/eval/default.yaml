@@ -23,6 +23,9 @@ max_step_change: [0.35, 0.35, 0.35, 0.35, 0.03]
 record_images: true
 video_format: gif     # gif | mp4 (mp4 needs the imageio-ffmpeg package)
 video_fps: 10         # playback rate (10 = real time at the 10 Hz control rate)
+# none | rerun: also write the videos' trials as Rerun recordings, recordings/<task>-*.rrd
+# (frames, keypoints, joints, commands, object, belt, outcome; needs the rerun extra).
+record: none
 # Failure labels from the recorded state (movgrasp.rollout.labels.LabelConfig).
 labels:
   reach_radius: 0.05      # m: fingertips this close to the object count as reaching it

@@ -7,8 +7,7 @@ installs both. The core install and every pipeline stage run without them.
 
 from __future__ import annotations
 
-import importlib
-from types import ModuleType
+import importlib.util
 
 from movgrasp.errors import MovgraspError
 
@@ -23,11 +22,10 @@ class MissingExtraError(MovgraspError, ImportError):
     """An optional package is not installed; the message names the pip extra that brings it."""
 
 
-def require(module: str, extra: str, purpose: str) -> ModuleType:
-    """Import ``module`` or raise :class:`MissingExtraError` naming ``extra`` and how to install it."""
-    try:
-        return importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        raise MissingExtraError(
-            f"{purpose} needs the '{extra}' extra ({exc.name} is not installed): {INSTALL[extra]}"
-        ) from None
+def require(module: str, extra: str, purpose: str) -> None:
+    """Raise :class:`MissingExtraError` naming ``extra`` and how to install it unless ``module`` is installed.
+
+    Only looks (``importlib.util.find_spec``); the caller imports the module itself.
+    """
+    if importlib.util.find_spec(module) is None:
+        raise MissingExtraError(f"{purpose} needs the '{extra}' extra ({module} is not installed): {INSTALL[extra]}")

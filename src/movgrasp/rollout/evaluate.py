@@ -11,6 +11,9 @@ and writes into ``out_dir``:
 ``videos/``           ``<task>-success.gif`` and ``<task>-failure.gif`` (the first of each, in grid order)
 ``rollouts/*.npz``    the same trials' camera frames: ``images`` uint8 [T, 64, 128, 3] and
                       ``meta`` (JSON: task, condition, lane, object, trial, trial_seed, success, failure)
+``recordings/*.rrd``  with ``eval.record=rerun`` only: the same trials as Rerun recordings (frames,
+                      keypoints, joints, commands, object position, belt speed, outcome;
+                      :mod:`movgrasp.analysis.rerun`)
 
 Every file is written atomically. The run is resumable: each finished batch is kept in
 ``out_dir/.partial/`` under a fingerprint of the checkpoint, the config and the world;
@@ -54,6 +57,10 @@ TRIAL_COLUMNS: tuple[str, ...] = (
     "trial", "trial_seed", "success", "failure", "grasp_time", "episode_time", "backend",
 )
 VIDEO_FORMATS = ("gif", "mp4")
+#: ``eval.record``: recordings written beside the videos, of the same trials (``none``: videos only).
+RECORD_FORMATS = ("none", "rerun")
+#: What a recording keeps of a trial besides its frames: the loop's arrays and these ``info`` entries.
+TRACE_INFO_KEYS = ("time", "belt_rpm", "object_pos", "gripper_opening")
 PARTIAL_DIR = ".partial"
 #: Bump when a change here changes what a finished batch holds (invalidates .partial/).
 #: 2: ``Policy.step`` became batch-invariant (other bits than version 1's batches).
@@ -62,7 +69,8 @@ PARTIAL_VERSION = 2
 
 @dataclass(frozen=True)
 class MediaConfig:
-    """Rollout videos and filmstrip frames (``eval.record_images``, ``eval.video_format``, ``eval.video_fps``)."""
+    """Rollout videos and filmstrip frames (``eval.record_images``, ``eval.video_format``, ``eval.video_fps``,
+    ``eval.record``)."""
 
     #: Record camera frames, and write one success and one failure video (and npz) per task.
     record_images: bool = True
@@ -70,6 +78,8 @@ class MediaConfig:
     video_fps: int = 10
     #: Videos are enlarged by this whole factor (nearest neighbour) so 64x128 frames are viewable.
     video_scale: int = 3
+    #: ``rerun``: also write the videos' trials as ``recordings/<task>-<success|failure>.rrd``.
+    record: str = "none"
 
 
 @dataclass(frozen=True)
@@ -102,7 +112,9 @@ class EvalConfig:
             },
             "loop": asdict(self.loop),
             "labels": asdict(self.labels),
-            "media": asdict(self.media),
+            # `record` only when set: runs without recordings keep their fingerprints (and so
+            # their resumable .partial/ batches) from before the option existed.
+            "media": {k: v for k, v in asdict(self.media).items() if k != "record" or v != "none"},
             "events": asdict(self.events),
             "torch_threads": self.vector.torch_threads,
         }
@@ -124,7 +136,7 @@ class RunInfo:
 
 _EVAL_KEYS = {
     "seed_base", "run_tasks", "objects", "taught_lanes", "workers", "batch_size", "max_step_change",
-    "record_images", "video_format", "video_fps", "labels", "tasks", "torch_threads", "event_lead_s",
+    "record_images", "video_format", "video_fps", "labels", "tasks", "torch_threads", "event_lead_s", "record",
 }
 
 
@@ -181,7 +193,12 @@ def eval_config_from_mapping(raw: Mapping[str, Any], key: str = "eval") -> EvalC
     fps = raw.get("video_fps", 10)
     if isinstance(fps, bool) or not isinstance(fps, int) or fps < 1:
         raise ConfigError(f"{key}.video_fps: expected an integer >= 1, got {fps!r}")
-    media = MediaConfig(record_images=record, video_format=video_format, video_fps=fps)
+    recording = raw.get("record", "none")
+    if recording not in RECORD_FORMATS:
+        raise ConfigError(f"{key}.record: {recording!r} (allowed: {', '.join(RECORD_FORMATS)})")
+    if recording != "none" and not record:
+        raise ConfigError(f"{key}.record: {recording} records the trials the videos show; set {key}.record_images=true")
+    media = MediaConfig(record_images=record, video_format=video_format, video_fps=fps, record=recording)
     lead = raw.get("event_lead_s", list(EventConfig.lead_s))
     if isinstance(lead, (str, bytes)) or not hasattr(lead, "__len__") or len(lead) != 2:
         raise ConfigError(f"{key}.event_lead_s: expected [low, high] in seconds, got {lead!r}")
@@ -338,9 +355,12 @@ def _fmt_time(value: float | None) -> str:
 
 
 def summarise_logs(
-    logs: list[TrialLog], labels: LabelConfig, arm: ArmFacts, keep_media: bool
+    logs: list[TrialLog], labels: LabelConfig, arm: ArmFacts, keep_media: bool, keep_trace: bool = False
 ) -> list[dict[str, Any]]:
     """Per trial: the trials row, diagnostics, and (first success / failure per task) frames.
+
+    With ``keep_trace`` those trials also keep their joints, commands and
+    :data:`TRACE_INFO_KEYS` (``summary["trace"]``) for their recordings.
 
     A trial whose env gave its own failure label (``info["failure"]``: the operator's
     judgement on hardware, where no object state is known) keeps it; every other trial
@@ -375,6 +395,9 @@ def summarise_logs(
         if keep_media and log.images is not None and media_key not in kept:
             kept.add(media_key)
             summary["images"] = log.images
+            if keep_trace:
+                summary["trace"] = {"joints": log.joints, "commands": log.commands,
+                                    **{k: log.info[k] for k in TRACE_INFO_KEYS}}
         out.append(summary)
     return out
 
@@ -503,6 +526,7 @@ class EvalResult:
     metrics: dict[str, Any]
     videos: list[Path] = field(default_factory=list)
     rollouts: list[Path] = field(default_factory=list)
+    recordings: list[Path] = field(default_factory=list)
     batches_run: int = 0
     batches_resumed: int = 0
 
@@ -517,9 +541,11 @@ def _save_batch(partial: Path, fingerprint: str, key: int, summaries: list[dict[
 
     json_path, npz_path = _partial_paths(partial, fingerprint, key)
     media = {f"images_{i}": s["images"] for i, s in enumerate(summaries) if "images" in s}
+    for i, s in enumerate(summaries):
+        media.update({f"trace_{i}_{name}": value for name, value in s.get("trace", {}).items()})
     if media:
         save_npz(npz_path, compress=True, **media)
-    plain = [{k: v for k, v in s.items() if k != "images"} for s in summaries]
+    plain = [{k: v for k, v in s.items() if k not in ("images", "trace")} for s in summaries]
     write_json(json_path, {"fingerprint": fingerprint, "batch": key, "summaries": plain, "media": sorted(media)})
 
 
@@ -535,7 +561,11 @@ def _load_batch(partial: Path, fingerprint: str, key: int, size: int) -> list[di
         if data["media"]:
             with np.load(npz_path, allow_pickle=False) as npz:
                 for name in data["media"]:
-                    summaries[int(name.split("_")[1])]["images"] = npz[name]
+                    kind, index, *rest = name.split("_", 2)
+                    if kind == "trace":
+                        summaries[int(index)].setdefault("trace", {})[rest[0]] = npz[name]
+                    else:
+                        summaries[int(index)]["images"] = npz[name]
     except (OSError, ValueError, KeyError, json.JSONDecodeError):
         return None  # an unreadable leftover: run that batch again
     return summaries
@@ -572,6 +602,10 @@ def evaluate_policy(
         if not checkpoint.is_file():
             raise CheckpointError(f"{checkpoint}: checkpoint not found (run the 'train' stage first: dvc repro train)")
     trials = build_trials(cfg.grid)
+    if cfg.media.record == "rerun":
+        from movgrasp.extras import require
+
+        require("rerun", "rerun", "eval.record=rerun")  # a missing extra stops the run before any trial
     env_factory = env_factory or functools.partial(make_sim_env, world)
     reset_options = reset_options or functools.partial(sim_reset_options, world=world, events=cfg.events)
     env = env_factory(trials[0].episode_steps)
@@ -628,7 +662,8 @@ def evaluate_policy(
             if progress:
                 progress(len(batch))
     todo = {key: [jobs[i] for i in batch] for key, batch in enumerate(batches) if key not in summaries}
-    summarise = functools.partial(summarise_logs, labels=cfg.labels, arm=arm, keep_media=cfg.media.record_images)
+    summarise = functools.partial(summarise_logs, labels=cfg.labels, arm=arm, keep_media=cfg.media.record_images,
+                                  keep_trace=cfg.media.record == "rerun")
     for key, result in run_batches(todo, policy_factory, env_factory, summarise, cfg.loop, cfg.vector):
         _save_batch(partial, fingerprint, key, result)
         summaries[key] = result
@@ -641,17 +676,31 @@ def evaluate_policy(
     rows = [_row(run, trial, s) for trial, s in zip(trials, ordered)]
     metrics = compute_metrics(rows, ordered, run, checkpoint_sha)
     result = EvalResult(out_dir, rows, metrics, batches_run=len(todo), batches_resumed=resumed)
-    _write_outputs(result, trials, ordered, cfg)
+    _write_outputs(result, trials, ordered, cfg, checkpoint)
     shutil.rmtree(partial, ignore_errors=True)
     return result
 
 
-def _write_outputs(result: EvalResult, trials: Sequence[TrialSpec], summaries: Sequence[Mapping[str, Any]], cfg: EvalConfig) -> None:
+def _write_recording(path: Path, summary: Mapping[str, Any], meta: Mapping[str, Any], policy: Any) -> None:
+    """One trial's Rerun recording (:mod:`movgrasp.analysis.rerun`), with the policy's keypoints if it has them."""
+    from movgrasp.analysis.rerun import policy_keypoints, trace_from_trial, write_recording
+
+    trace = trace_from_trial(summary.get("images"), summary["trace"], meta)
+    if policy is not None and trace.images is not None:
+        trace.keypoints = policy_keypoints(policy, trace.images)
+    write_recording(path, trace)
+
+
+def _write_outputs(
+    result: EvalResult, trials: Sequence[TrialSpec], summaries: Sequence[Mapping[str, Any]], cfg: EvalConfig,
+    checkpoint: Path | None = None,
+) -> None:
     import pandas as pd
 
     from movgrasp.io import save_npz, write_csv, write_json
 
     out_dir = result.out_dir
+    policy = load_policy(str(checkpoint)) if cfg.media.record == "rerun" and checkpoint is not None else None
     if cfg.media.record_images:
         for task in TASKS:
             for success in (True, False):
@@ -672,6 +721,10 @@ def _write_outputs(result: EvalResult, trials: Sequence[TrialSpec], summaries: S
                          meta=np.array(json.dumps(meta, sort_keys=True)))
                 result.videos.append(video)
                 result.rollouts.append(npz)
+                if cfg.media.record == "rerun" and "trace" in summary:
+                    recording = out_dir / "recordings" / f"{tag}.rrd"
+                    _write_recording(recording, summary, meta, policy)
+                    result.recordings.append(recording)
     write_json(out_dir / "metrics.json", result.metrics)
     # trials.csv last: its presence means the run is complete.
     write_csv(out_dir / "trials.csv", pd.DataFrame(result.rows, columns=list(TRIAL_COLUMNS)))
