@@ -8,10 +8,12 @@ import time
 from pathlib import Path
 
 import cv2
+import dynamixel_sdk.port_handler as sdk_port
 import numpy as np
 import pytest
 
 from movgrasp.robot.base import JOINT_NAMES
+from movgrasp.robot.dynamixel.bus import BusConfig, DynamixelBus
 from movgrasp.robot.dynamixel.calibration import Calibration, JointCalibration, save_calibration
 from xm430_emulator import EmulatedXM430Bus
 
@@ -33,7 +35,18 @@ def make_calibration(ids, arm="follower") -> Calibration:
     return Calibration(joints=joints, arm=arm)
 
 
-def wait_until(predicate, timeout=3.0):
+#: Longest wait for the emulator thread to catch up, in s. It only bounds a failing test: a
+#: passing one goes on as soon as the condition holds, so it can be generous for a busy machine.
+SETTLE_TIMEOUT_S = 30.0
+
+#: The USB latency the SDK allows for in every status-packet timeout when the bus is emulated,
+#: in ms (dynamixel_sdk: timeout = bytes x byte time + 2 x LATENCY_TIMER + 2 ms; 16 ms for a
+#: real U2D2, about 34 ms in all). The emulator answers from a thread of the test process, so
+#: on a loaded machine it can be scheduled later than that; 250 ms makes it about 0.5 s.
+EMULATED_LATENCY_MS = 250.0
+
+
+def wait_until(predicate, timeout=SETTLE_TIMEOUT_S):
     """The emulator answers from its own thread; give it a moment."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -65,13 +78,50 @@ class ScriptedKeys:
         return self.on_poll(self.polls) if self.on_poll else None
 
 
+class FakeClock:
+    """A loop clock that advances only when the loop sleeps or the test says so (``t += s``).
+
+    Passed as ``clock=clock, sleep=clock.sleep``, it makes the loop's deadlines, overruns and
+    watchdog a matter of logic, not of how busy the machine is.
+    """
+
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+    def sleep(self, seconds):
+        self.t += seconds
+
+
 def torque_is_off(emu) -> bool:
     return all(emu.get(i, "torque_enable") == 0 for i in emu.tables)
 
 
+def settled(emu) -> None:
+    """Return once the emulator has handled every byte sent to it so far.
+
+    Packets are handled in the order they arrive, so a ping answered means all before it
+    were handled (the ping is not a write: ``emu.write_packets()`` is unchanged).
+    """
+    bus = DynamixelBus(BusConfig(port=emu.path, ids=tuple(emu.tables), name="settle"))
+    bus.connect(check_models=False)
+    try:
+        bus.ping(next(iter(emu.tables)))
+    finally:
+        bus.close()
+
+
 @pytest.fixture
-def emulated_bus():
-    """Factory: ``emulated_bus(ids, **kw)`` -> a running :class:`EmulatedXM430Bus`."""
+def emulated_bus(monkeypatch):
+    """Factory: ``emulated_bus(ids, **kw)`` -> a running :class:`EmulatedXM430Bus`.
+
+    While the test runs, the SDK allows :data:`EMULATED_LATENCY_MS` of USB latency in its
+    status-packet timeouts (a missing packet is still detected, only later; checked by
+    ``test_bus.py::test_only_emulated_buses_get_a_wider_packet_timeout``).
+    """
+    monkeypatch.setattr(sdk_port, "LATENCY_TIMER", EMULATED_LATENCY_MS)
     buses = []
 
     def make(ids=FOLLOWER_IDS, **kwargs):

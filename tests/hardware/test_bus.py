@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
-from conftest import FOLLOWER_IDS, wait_until
+from conftest import EMULATED_LATENCY_MS, FOLLOWER_IDS, wait_until
 from movgrasp.errors import ConfigError, HardwareError
 from movgrasp.robot.dynamixel.bus import BusConfig, DynamixelBus
 from movgrasp.robot.dynamixel.tables import XM430_W350
@@ -76,9 +78,10 @@ def test_corrupted_and_missing_status_packets(emulated_bus):
     bus = DynamixelBus(BusConfig(port=emu.path, retries=1))
     bus.connect()
     emu.corrupt_ids = {13}
+    before = bus.stats.retries
     with pytest.raises(HardwareError, match=r"corrupted status packet from servo ID 13 during the sync read"):
         bus.sync_read("present_position")
-    assert bus.stats.retries == 2
+    assert bus.stats.retries - before == 2    # the first attempt and its one retry
     emu.corrupt_ids = set()
     emu.silent_ids = {15}
     with pytest.raises(HardwareError, match=r"servo ID 15 does not answer the sync read of present_position"):
@@ -98,6 +101,26 @@ def test_rejected_write_names_the_register(emulated_bus):
     bus.torque_off()
     assert wait_until(lambda: emu.get(11, "torque_enable") == 0)
     bus.close()
+
+
+def test_only_emulated_buses_get_a_wider_packet_timeout(emulated_bus):
+    emu = emulated_bus()
+    bus = DynamixelBus(BusConfig(port=emu.path))
+    bus.connect()
+    bus.sync_read("present_position")          # 5 status packets of 15 bytes at 1 Mbps
+    assert bus._port.packet_timeout == pytest.approx(75 * 0.01 + 2 * EMULATED_LATENCY_MS + 2.0)
+    bus.close()
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "reliability.md").read_text()
+    assert f"latency allowance to {EMULATED_LATENCY_MS:g} ms" in doc
+
+
+def test_real_buses_keep_the_sdks_packet_timeout():
+    from dynamixel_sdk import PortHandler
+
+    port = PortHandler("/dev/ttyUSB0")          # never opened
+    port.tx_time_per_byte = 1000.0 / 1_000_000 * 10.0
+    port.setPacketTimeout(11)                   # a ping's status packet
+    assert port.packet_timeout == pytest.approx(11 * 0.01 + 2 * 16 + 2.0)   # ms: 2 x USB latency + 2
 
 
 @pytest.mark.parametrize("kwargs, key", [({"baudrate": 1234}, "baudrate"), ({"ids": (1, 1, 2)}, "duplicates"),

@@ -16,6 +16,7 @@ from movgrasp.robot.dynamixel.bus import BusConfig, DynamixelBus
 from movgrasp.robot.dynamixel.calibration import CalibrateConfig, calibrate_arm, load_calibration, save_calibration
 from movgrasp.robot.dynamixel.follower import FollowerConfig
 from movgrasp.robot.hardware_env import HardwareEnvConfig, hardware_config_from_dict
+from xm430_emulator import INST_SYNC_READ
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "robot"
 
@@ -51,7 +52,6 @@ def test_bad_files_are_named(tmp_path):
 
 def scripted_operator(emu):
     """Answers the three prompts, moving the emulated arm as a person would."""
-    import time
 
     def answer(prompt):
         if "zero pose" in prompt:
@@ -63,7 +63,11 @@ def scripted_operator(emu):
             for sign in (1, -1):
                 for i in FOLLOWER_IDS[:4]:
                     emu.set_present(i, 2048 + sign * 700)
-                time.sleep(0.08)
+                # Hold the pose until the sampler has read it, however slowly it runs: both sync
+                # reads that arrive after the move see it, and the sampler sends the second only
+                # once it has the first one's answer.
+                seen = emu.count(INST_SYNC_READ)
+                assert wait_until(lambda: emu.count(INST_SYNC_READ) >= seen + 2)
         return ""
 
     return answer

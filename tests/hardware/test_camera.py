@@ -44,7 +44,8 @@ def test_loop_file_replays(video_file):
 
 
 def test_background_reader_on_a_file(video_file):
-    with Camera(CameraConfig(source=str(video_file), background=True, loop_file=True)) as cam:
+    # The reader thread decodes the first frame; on a busy machine that can take a while.
+    with Camera(CameraConfig(source=str(video_file), background=True, loop_file=True, timeout_s=30.0)) as cam:
         assert cam.read().shape == (64, 128, 3)
 
 

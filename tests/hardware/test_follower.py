@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import FOLLOWER_IDS, make_calibration, torque_is_off, wait_until
+from conftest import FOLLOWER_IDS, make_calibration, settled, torque_is_off, wait_until
 from movgrasp.errors import HardwareError
 from movgrasp.robot.base import Robot
 from movgrasp.robot.camera import Camera, CameraConfig
@@ -82,7 +82,7 @@ def test_dry_run_reads_but_never_writes(emulated_bus, calibration_files, video_f
         sent = robot.send([1.0, 0, 0, 0, 0])
         assert sent[0] == pytest.approx(0.25)
         robot.hold()
-    time.sleep(0.05)
+    settled(emu)                  # every packet the robot sent is handled: none was a write
     assert emu.write_packets() == 0
     assert emu.count(0x82) >= 2  # it did read
 
@@ -100,9 +100,10 @@ def test_torque_off_on_an_exception(emulated_bus, calibration_files):
 def test_torque_off_on_sigint(emulated_bus, calibration_files, ctrl_c):
     emu = emulated_bus()
     robot = make_follower(emu, calibration_files[0])
-    threading.Timer(0.15, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+    timer = threading.Timer(0.15, lambda: os.kill(os.getpid(), signal.SIGINT))
     with pytest.raises(KeyboardInterrupt):
         with robot:
+            timer.start()  # armed once connected: Ctrl-C lands in the loop, however slow the set-up
             while True:  # a control loop at 100 Hz, interrupted by Ctrl-C
                 robot.read_joints()
                 robot.send([0.5, 0, 0, 0, 0])

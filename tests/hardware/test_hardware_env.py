@@ -5,27 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import FOLLOWER_IDS, torque_is_off, wait_until
+from conftest import FOLLOWER_IDS, FakeClock, torque_is_off, wait_until
 from movgrasp.robot.camera import Camera, CameraConfig
 from movgrasp.robot.dynamixel.bus import BusConfig
 from movgrasp.robot.dynamixel.follower import DynamixelFollower, FollowerConfig
 from movgrasp.robot.hardware_env import CallbackOperator, HardwareEnvConfig, HardwareGraspEnv, LoopTimer
 
 
-class FakeClock:
-    """The env's loop clock: advances only when the loop sleeps or the test says so."""
-
-    def __init__(self):
-        self.t = 0.0
-
-    def __call__(self):
-        return self.t
-
-    def sleep(self, seconds):
-        self.t += seconds
-
-
 def make_env(emu, calibration, video, judge, watchdog_s=0.5, max_steps=6, clock=None):
+    """The env on a :class:`conftest.FakeClock` (``clock``, or a new one): its watchdog and
+    deadlines follow the test's logic, not the machine's load."""
+    clock = clock if clock is not None else FakeClock()
     robot = DynamixelFollower(
         FollowerConfig(bus=BusConfig(port=emu.path, ids=FOLLOWER_IDS), calibration=str(calibration), period_s=0.02,
                        profile_acceleration_ms=0),
@@ -34,8 +24,7 @@ def make_env(emu, calibration, video, judge, watchdog_s=0.5, max_steps=6, clock=
     trials = []
     operator = CallbackOperator(judge=judge, prepare=trials.append)
     env = HardwareGraspEnv(robot, HardwareEnvConfig(period_s=0.02, max_steps=max_steps, watchdog_s=watchdog_s,
-                                                    home_timeout_s=2.0), operator,
-                           **({"clock": clock, "sleep": clock.sleep} if clock else {}))
+                                                    home_timeout_s=2.0), operator, clock=clock, sleep=clock.sleep)
     return env, trials
 
 

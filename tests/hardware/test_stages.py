@@ -17,7 +17,7 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
-from conftest import FOLLOWER_IDS, LEADER_IDS, ScriptedKeys, torque_is_off, wait_until
+from conftest import FOLLOWER_IDS, LEADER_IDS, SETTLE_TIMEOUT_S, ScriptedKeys, torque_is_off, wait_until
 from movgrasp.compose import compose_params
 from movgrasp.data.episode import read_episode
 from movgrasp.errors import ConfigError, MovgraspError
@@ -42,8 +42,10 @@ def composed(tmp_path, *overrides, emulators=None, calibration_files=None, video
                                  profile_acceleration_ms=0)
         robot["leader"].update(port=leader_emu.path, calibration=str(calibration_files[1]))
         robot["camera"].update(source=str(video), loop_file=True)
-        robot["env"].update(watchdog_s=0.5, home_timeout_s=2.0)
-        robot["record"].update(episode_steps=6, watchdog_s=0.5, sync_timeout_s=2.0)
+        # The stages run on the real clock. The watchdog's holds change nothing these tests check;
+        # the time to reach home or the leader's pose bounds only a failing test, so it is generous.
+        robot["env"].update(watchdog_s=0.5, home_timeout_s=SETTLE_TIMEOUT_S)
+        robot["record"].update(episode_steps=6, watchdog_s=0.5, sync_timeout_s=SETTLE_TIMEOUT_S)
     return OmegaConf.create(cfg)
 
 
