@@ -71,22 +71,23 @@ def write_foreign(root: Path, *, fps: int = 30, frames: int = 45, episodes: int 
     features = {cam: {"dtype": "image", "shape": (*image_hw, 3), "names": ["height", "width", "channels"]} for cam in cameras}
     features["observation.state"] = {"dtype": "float32", "shape": (state_dim,), "names": names}
     features["action"] = {"dtype": "float32", "shape": (state_dim,), "names": names}
-    ds = api.LeRobotDataset.create("test/foreign", fps=fps, features=features, root=root, robot_type="so100",
-                                   use_videos=False, video_backend="pyav")
     rng = np.random.default_rng(7)
     out = {"state": [], "action": [], "images": []}
-    for _ in range(episodes):
-        state = rng.standard_normal((frames, state_dim)).astype(np.float32)
-        action = rng.standard_normal((frames, state_dim)).astype(np.float32)
-        images = rng.integers(0, 256, (frames, *image_hw, 3), dtype=np.uint8)
-        for t in range(frames):
-            frame = {cam: images[t] for cam in cameras}
-            ds.add_frame(frame | {"observation.state": state[t], "action": action[t], "task": "pick the cube"})
-        ds.save_episode(parallel_encoding=False)
-        out["state"].append(state)
-        out["action"].append(action)
-        out["images"].append(images)
-    ds.finalize()
+    with lerobot._quiet():
+        ds = api.LeRobotDataset.create("test/foreign", fps=fps, features=features, root=root, robot_type="so100",
+                                       use_videos=False, video_backend="pyav")
+        for _ in range(episodes):
+            state = rng.standard_normal((frames, state_dim)).astype(np.float32)
+            action = rng.standard_normal((frames, state_dim)).astype(np.float32)
+            images = rng.integers(0, 256, (frames, *image_hw, 3), dtype=np.uint8)
+            for t in range(frames):
+                frame = {cam: images[t] for cam in cameras}
+                ds.add_frame(frame | {"observation.state": state[t], "action": action[t], "task": "pick the cube"})
+            ds.save_episode(parallel_encoding=False)
+            out["state"].append(state)
+            out["action"].append(action)
+            out["images"].append(images)
+        ds.finalize()
     return out
 
 
@@ -280,3 +281,8 @@ def test_torchvision_stand_in_leaves_nothing_behind():
     """The stand-in torchvision exists only while LeRobot's modules import."""
     lerobot.lerobot_api()
     assert "torchvision" not in sys.modules or hasattr(sys.modules["torchvision"], "__version__")
+
+
+def test_docs_state_the_video_bounds_this_file_checks():
+    text = " ".join((Path(__file__).resolve().parents[2] / "docs" / "datasets.md").read_text(encoding="utf-8").split())
+    assert f"mean absolute error of {VIDEO_MEAN_ABS_MAX:g} and a 99th percentile of {VIDEO_P99_ABS_MAX:g}" in text

@@ -185,8 +185,6 @@ def lerobot_api() -> types.SimpleNamespace:
         from ledataset.datasets.backward_compatibility import CompatibilityError
         from ledataset.datasets.lerobot_dataset import CODEBASE_VERSION, LeRobotDataset
     datasets.disable_progress_bars()
-    # ... and `datasets` warns each time LeRobot tries to turn them back on.
-    warnings.filterwarnings("ignore", message="Cannot enable progress bars", category=UserWarning)
     return types.SimpleNamespace(LeRobotDataset=LeRobotDataset, CompatibilityError=CompatibilityError,
                                  codebase_version=CODEBASE_VERSION)
 
@@ -199,12 +197,15 @@ def _video_backend() -> str:
 
 @contextlib.contextmanager
 def _quiet() -> Iterator[None]:
-    """Hold back LeRobot's and `datasets`' INFO/WARNING log lines (progress chatter) while they run."""
+    """Hold back LeRobot's and `datasets`' INFO/WARNING log lines (progress chatter) while they run,
+    and the warning `datasets` gives each time LeRobot tries to turn its progress bars back on."""
     root = logging.getLogger()
     level = root.level
     root.setLevel(logging.ERROR)
     try:
-        yield
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Cannot enable progress bars", category=UserWarning)
+            yield
     finally:
         root.setLevel(level)
 
