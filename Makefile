@@ -35,8 +35,10 @@ test-fast: setup
 smoke: setup
 	$(BIN)/python -m movgrasp.smoke
 
+## The pipeline, up to JOBS stages at once (default: every core; JOBS=1: plain `dvc repro`).
+JOBS ?=
 repro: setup
-	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/dvc repro
+	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m movgrasp.parallel_repro $(if $(JOBS),--jobs $(JOBS))
 
 bench: setup
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m benchmarks

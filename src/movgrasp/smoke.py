@@ -4,7 +4,9 @@
 ``.smoke/repo``, composes ``params.yaml`` with ``experiment=ci``, and runs a real
 ``dvc repro`` there, so the repository's own outputs are never touched::
 
-    python -m movgrasp.smoke [--dest .smoke/repo] [--keep]
+    python -m movgrasp.smoke [--dest .smoke/repo] [--jobs N]
+
+``--jobs N`` (N > 1) runs it with :mod:`movgrasp.parallel_repro`, N stages at once.
 """
 
 from __future__ import annotations
@@ -47,28 +49,35 @@ def make_scratch_repo(source: Path, dest: Path, overrides: list[str]) -> Path:
     return dest
 
 
-def repro(repo: Path, *args: str) -> tuple[float, str]:
-    """``dvc repro`` in ``repo``; returns (seconds, combined output)."""
-    dvc = Path(sys.executable).with_name("dvc")
+def repro(repo: Path, *args: str, jobs: int = 1) -> tuple[float, str]:
+    """``dvc repro`` in ``repo`` (``jobs`` > 1: ``python -m movgrasp.parallel_repro --jobs
+    <jobs>``); returns (seconds, combined output)."""
+    if jobs > 1:
+        cmd = [sys.executable, "-m", "movgrasp.parallel_repro", "--jobs", str(jobs), *args]
+    else:
+        cmd = [str(Path(sys.executable).with_name("dvc")), "repro", *args]
     # dvc.yaml's commands call `python`: this interpreter's (the venv's), not the first on PATH.
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     start = time.perf_counter()
-    proc = subprocess.run([str(dvc), "repro", *args], cwd=repo, text=True, capture_output=True, env=env)
+    proc = subprocess.run(cmd, cwd=repo, text=True, capture_output=True, env=env)
     elapsed = time.perf_counter() - start
     if proc.returncode != 0:
-        raise RuntimeError(f"dvc repro failed in {repo}:\n{proc.stdout}\n{proc.stderr}")
+        how = "movgrasp.parallel_repro" if jobs > 1 else "dvc repro"
+        raise RuntimeError(f"{how} failed in {repo}:\n{proc.stdout}\n{proc.stderr}")
     return elapsed, proc.stdout + proc.stderr
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dest", default=".smoke/repo")
+    parser.add_argument("--jobs", type=int, default=1, help="stages at once (default 1: plain `dvc repro`)")
     parser.add_argument("overrides", nargs="*", default=["experiment=ci"])
     args = parser.parse_args(argv)
     repo = make_scratch_repo(Path.cwd(), Path(args.dest), args.overrides)
-    seconds, output = repro(repo)
+    seconds, output = repro(repo, jobs=args.jobs)
     print(output)
-    print(f"dvc repro on {' '.join(args.overrides)} in {repo}: {seconds:.1f} s")
+    how = f"parallel repro ({args.jobs} jobs)" if args.jobs > 1 else "dvc repro"
+    print(f"{how} on {' '.join(args.overrides)} in {repo}: {seconds:.1f} s")
     return 0
 
 

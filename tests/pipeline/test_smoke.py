@@ -1,18 +1,22 @@
 """The whole DVC pipeline on the small config, for real, in a scratch copy of the repository.
 
 One `dvc repro` of experiment=ci builds every stage; the tests then check the outputs,
-that a second `dvc repro` does nothing, that changing one evaluation parameter re-runs
-only the stages that depend on it, a queued two-experiment `dvc exp` sweep, and a Hydra
-multirun of two training jobs.
+that `python -m movgrasp.parallel_repro` (2 stages at once) on a copy of the same scratch
+repository leaves the same dvc.lock and the same bytes, that a second `dvc repro` does
+nothing, that changing one evaluation parameter re-runs only the stages that depend on it,
+a queued two-experiment `dvc exp` sweep, and a Hydra multirun of two training jobs.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
@@ -42,12 +46,43 @@ def _ran_stages(output: str) -> set[str]:
     return {line.split("'")[1] for line in output.splitlines() if line.startswith("Running stage '")}
 
 
+#: What a repro writes: every file here is compared between the serial and parallel runs.
+OUTPUT_ROOTS = ("data", "models", "results", "reports")
+
+
+def _written(repo: Path) -> dict[str, str]:
+    """sha256 of every file the pipeline wrote, and of dvc.lock, by path."""
+    files = [repo / "dvc.lock", *(f for top in OUTPUT_ROOTS for f in (repo / top).rglob("*") if f.is_file())]
+    return {str(f.relative_to(repo)): hashlib.sha256(f.read_bytes()).hexdigest() for f in files}
+
+
+@dataclass(frozen=True)
+class SerialRun:
+    repo: Path
+    output: str
+    seconds: float
+    lock: str  # dvc.lock right after the repro
+    written: dict[str, str]  # _written() right after the repro, before other tests change things
+    git_status: str
+    untouched_copy: Path  # the scratch repository as it was before the repro, elsewhere
+
+
 @pytest.fixture(scope="module")
-def pipeline(tmp_path_factory):
+def serial_run(tmp_path_factory) -> SerialRun:
     repo = make_scratch_repo(ROOT, tmp_path_factory.mktemp("smoke") / "repo", ["experiment=ci"])
+    # the parallel run gets a copy of this very repository (not a second copy of the working
+    # tree, which others may edit meanwhile)
+    copy = tmp_path_factory.mktemp("smoke_parallel") / "repo"
+    shutil.copytree(repo, copy, symlinks=True)
     seconds, output = repro(repo)
     print(f"small-config dvc repro: {seconds:.1f} s")
-    return repo, output
+    return SerialRun(repo, output, seconds, (repo / "dvc.lock").read_text(), _written(repo),
+                     _run(["git", "status", "--porcelain"], repo).stdout, copy)
+
+
+@pytest.fixture(scope="module")
+def pipeline(serial_run):
+    return serial_run.repo, serial_run.output
 
 
 def test_every_declared_output_exists_and_is_well_formed(pipeline):
@@ -80,6 +115,23 @@ def test_every_declared_output_exists_and_is_well_formed(pipeline):
     assert all("attention" in json.loads((repo / "models" / r / "metrics.json").read_text()) for r in runs)
     # no stray Hydra folders
     assert not (repo / "outputs").exists() and not (repo / "multirun").exists()
+
+
+def test_parallel_repro_leaves_the_serial_lock_file_and_bytes(serial_run):
+    repo = serial_run.untouched_copy
+    seconds, output = repro(repo, jobs=2)
+    print(f"small-config repro: serial {serial_run.seconds:.1f} s, parallel (2 jobs) {seconds:.1f} s, "
+          f"ratio {serial_run.seconds / seconds:.2f}")
+    assert "(2 running)" in output, output  # two stages did run at once
+    assert (repo / "dvc.lock").read_text() == serial_run.lock
+    written = _written(repo)
+    assert written.keys() == serial_run.written.keys()
+    differ = sorted(path for path in written if written[path] != serial_run.written[path])
+    assert not differ, f"parallel and serial repro wrote different bytes: {differ}"
+    assert _run(["git", "status", "--porcelain"], repo).stdout == serial_run.git_status  # autostaged alike
+    # and, like `dvc repro`, a second run finds everything up to date without starting a stage
+    _, again = repro(repo, jobs=2)
+    assert "start" not in again and "0 stages run" in again, again
 
 
 def test_table1_has_its_cells(pipeline):
