@@ -344,7 +344,7 @@ models:
       open_below: 0.3
     feature_velocity: 0.0
 train:
-  max_epochs: 600
+  max_epochs: 1000
   lr: 0.001
   weight_decay: 0.0
   batch_size: 0
@@ -377,7 +377,7 @@ train:
   per_method:
     conventional:
       batch_size: 3
-      max_epochs: 67
+      max_epochs: 111
 trainer:
   accelerator: cpu
   devices: 1

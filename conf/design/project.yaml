@@ -5,6 +5,13 @@
 train:
   pretrain:
     steps: 300               # encoder first learned as a motion-weighted autoencoder, then fine-tuned (paper: 0, end to end)
+  # Longer training (the paper gives no epoch count; conf/train: 600). With the pre-trained
+  # encoder, closed-loop success rose with every 200 epochs from 400 to 1000 for both seeds
+  # measured (reports/ablations.md, third study); end to end, 2000 epochs had done worse.
+  max_epochs: 1000
+  per_method:
+    conventional:
+      max_epochs: 111        # 111 x 9 mini-batches = 999 steps, as proposed's 1000 full-batch steps
 models:
   lstm: &project_model
     encoder:
