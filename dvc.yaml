@@ -223,9 +223,13 @@ stages:
       - src/movgrasp/rollout/labels.py
       - src/movgrasp/rollout/loop.py
       - src/movgrasp/rollout/vector.py
+      - src/movgrasp/analysis/choices.py
       - results
       - models
       - data/raw/slow
+      - conf/design/project.yaml
+      - conf/train/default.yaml
+      - conf/models
     params:
       - report
       - runs

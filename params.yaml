@@ -538,6 +538,7 @@ report:
   - E
   fps: 10.0
   comparison_margin: 0.05
+  design_file: conf/design/project.yaml
   tables:
     conditions:
     - fixed-50

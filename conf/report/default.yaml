@@ -9,6 +9,7 @@ taught_lanes: [A, C, E]     # positions column must agree: these taught, the res
 lanes: [A, B, C, D, E]      # rows of the success heatmap
 fps: 10.0                   # control rate [Hz], for time axes
 comparison_margin: 0.05     # the reading calls differences below this "about equal"
+design_file: conf/design/project.yaml  # this project's departures from the paper config, listed in report.md (null: none)
 tables:
   conditions: [fixed-50, fixed-68, fixed-75, fixed-88, fixed-100, step-50-100, step-100-50, random]  # Table I columns
   primary_model: lstm       # the paper's model: its proposed/conventional runs are rows (a)-(d)

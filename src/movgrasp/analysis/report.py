@@ -24,6 +24,7 @@ import pandas as pd
 
 from movgrasp.analysis import figures as fig
 from movgrasp.analysis.ablations import ablations_markdown, build_ablations, configuration_of, job_overrides
+from movgrasp.analysis.choices import departures_markdown, design_departures
 from movgrasp.analysis.fidelity import fidelity_markdown, replay_summary, run_training_metrics, training_condition_table
 from movgrasp.analysis.selection import select_seeds, selected_trials, selection_markdown
 from movgrasp.analysis.pca import PCAResult, ProbeConfig, StateSummary, pca_states, summarise_states
@@ -92,6 +93,7 @@ class ReportConfig:
     lanes: list[str] = field(default_factory=lambda: list(LANES))
     fps: float = 10.0                     # control rate [Hz]
     comparison_margin: float = 0.05       # differences below this are read as "about equal"
+    design_file: str | None = "conf/design/project.yaml"  # this project's departures from the paper config; null: none listed
     tables: TableConfig = field(default_factory=TableConfig)
     pca: PCAConfig = field(default_factory=PCAConfig)
     probe: ProbeConfig = field(default_factory=ProbeConfig)
@@ -693,12 +695,13 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
         fig.plot_filmstrip(images, caption, out("figures/filmstrip_100rpm.png"), fc)
 
     write_json(out("metrics.json"), _metrics(table, states_table))
-    md = _report_markdown(cfg, files, trials, table, per_seed, robustness, states_table, notes, pooled_ok, fidelity, chosen)
+    choices = "" if cfg.sweep_dir or not cfg.design_file else departures_markdown(design_departures(cfg.design_file), cfg.design_file)
+    md = _report_markdown(cfg, files, trials, table, per_seed, robustness, states_table, notes, pooled_ok, fidelity, chosen, choices)
     write_text(out("report.md"), md)
     return written, notes
 
 
-def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, notes, pooled_ok, fidelity, chosen) -> str:
+def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, notes, pooled_ok, fidelity, chosen, choices) -> str:
     tc = cfg.tables
     sources = cfg.sweep_dir or cfg.results_dir
     backends = ", ".join(sorted(trials["backend"].unique()))
@@ -717,6 +720,8 @@ def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, no
     parts += [f"- {line}" for line in reading(table, robustness, states, cfg)] or ["- (no measurements)"]
     if notes:
         parts += ["", "Notes:", ""] + [f"- {n}" for n in notes]
+    if choices:
+        parts += ["", "## Choices: the paper's and this project's", "", choices.rstrip()]
     if cfg.sweep_dir:
         parts += ["", "## Sweep", "", "See [tables/sweep_summary.md](tables/sweep_summary.md) and, per configuration over its "
                   "seeds, [tables/ablations.md](tables/ablations.md)."]
