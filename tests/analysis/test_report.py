@@ -158,6 +158,7 @@ def test_config_errors():
 
 def _params(tree, tmp_path, **report):
     base = yaml.safe_load((ROOT / "conf" / "report" / "default.yaml").read_text())
+    base["design_file"] = str(ROOT / base["design_file"])  # the stage runs in tmp_path
     base.update(report)
     params = {"seed": 0, "runs": {name: {"method": m, "model": mo, "seed": s} for name, (m, mo, s, *_r) in RUNS.items()},
               "paths": {"raw": str(tree / "raw"), "datasets": "x", "models": str(tree / "models"),

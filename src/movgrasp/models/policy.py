@@ -18,10 +18,12 @@ step on; the measured joints are used at the first step only.
 
 Batch invariance: a row's commands and state are the same bits whatever the batch size,
 the row's place in it and the other rows' contents. CPU kernels choose their summation
-order by the shape of the call (a 1-row matrix product is summed differently from a
-20-row one), so the network only ever sees blocks of exactly :data:`MODEL_ROWS` rows: a
-batch is cut into such blocks, the last one padded with zero rows whose outputs are
-dropped (``tests/models/test_policy_batch_invariance.py``,
+order by the shape of the call, and on some CPUs also by a row's place in it (on an AMD
+EPYC, row 1 of a 2-row matrix product gets other bits than the same row alone). So the
+keypoint encoder only ever sees blocks of exactly :data:`MODEL_ROWS` frames (the last
+padded with zero frames), whose rows it treats alike, and everything with a matrix
+product (the recurrent step, the heads, the cnn encoder's projection) runs one row per
+call (``tests/models/test_policy_batch_invariance.py``,
 ``tests/rollout/test_batch_invariance.py``).
 """
 
@@ -36,17 +38,14 @@ import torch
 from movgrasp.errors import ConfigError, DataFormatError
 from movgrasp.models.checkpoint import PolicyCheckpoint, load_checkpoint
 
-#: Rows of every network call (encoder and step): batches are cut into blocks of this
-#: many rows and the last block is padded with zero rows. Measured on a 2-core Xeon,
-#: torch 2.13 CPU, one thread: the rows of a call of a fixed shape are bitwise
-#: independent of their place and of the other rows (1, 2, 4, 5, 8, 16, 20 rows; every
-#: model kind, both encoders), while calls of different row counts differ in the last
-#: float32 bits (the matrix products of the recurrent layer and the heads below 3-5
-#: rows, the cnn encoder's projection below 16). The paper encoder costs about 0.27 ms
-#: per call + 0.11 ms per row there: 2 rows add about 0.1 ms to one trial's step and
-#: 2.4 ms to a 20-trial step (10 calls instead of 1); 4 rows would add about 0.35 ms
-#: and 1.1 ms, taking the batch-1 step past its 1 ms benchmark target. Changing it
-#: changes the bits of every trial.
+#: Frames per keypoint-encoder call: batches are cut into blocks of this many frames and
+#: the last block is padded with zero frames. Convolutions, the spatial softmax and the
+#: expected coordinates give each row of a fixed-shape call the bits it gets at any other
+#: place in it (measured on a 2-core Xeon and a 2-core AMD EPYC, torch 2.13 CPU, one
+#: thread); calls of other row counts differ in the last float32 bits. Matrix products do
+#: not keep a row's bits across places on the EPYC (a 2-row product's second row differs
+#: from the same row alone), so the recurrent step and the heads run one row per call.
+#: Changing this changes the bits of every trial.
 MODEL_ROWS = 2
 
 
@@ -60,6 +59,10 @@ class Policy:
         self._lower, self._scale = checkpoint.normalizer.tensors(self.device)
         self._low = float(checkpoint.normalizer.low)
         self.input_mixing = input_mixing
+        # A keypoint encoder (convolutions, spatial softmax, expected coordinates) gives each
+        # row of a fixed-shape block its own bits; the cnn encoder ends in a matrix product,
+        # whose rows depend on their place in the call on some CPUs: it encodes row by row.
+        self._encode_in_blocks = checkpoint.model_config.encoder.kind == "keypoint"
         self.reset(1)
 
     @classmethod
@@ -135,7 +138,7 @@ class Policy:
         if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
             raise ConfigError(f"batch_size: {batch_size!r} must be a positive integer")
         self._batch = batch_size
-        self._carry: list[Any] | None = None  # the model's carry, one per block of MODEL_ROWS rows
+        self._carry: list[Any] | None = None  # the model's carry, one per row
         self._previous: torch.Tensor | None = None  # [B, J] previous prediction, normalised
         self._state: torch.Tensor | None = None
         self._gripper_closed = np.zeros(batch_size, dtype=bool)  # hysteresis decision per trial
@@ -190,26 +193,31 @@ class Policy:
         return command[0] if single else command
 
     def _run_model(self, image: np.ndarray, sensor: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The network on uint8 frames [B, H, W, 3] and normalised joints [B, J], in blocks of :data:`MODEL_ROWS`.
+        """The network on uint8 frames [B, H, W, 3] and normalised joints [B, J], row by row in effect.
 
-        Returns the prediction [B, J] and the state [B, D] that one ``model.step`` on the
-        B rows would, each row computed in calls of the same shape. The batch is padded
-        with zero rows to whole blocks; ``self._carry`` keeps one carry per block.
+        Returns the prediction [B, J] and the state [B, D] that B separate one-row steps
+        would. Frames are encoded in blocks of :data:`MODEL_ROWS` rows (the last one padded
+        with zero frames); every ``model.step`` gets one row, so ``self._carry`` keeps one
+        carry per row.
         """
         rows, n = MODEL_ROWS, image.shape[0]
         blocks = -(-n // rows)
         pixels = torch.from_numpy(image).to(self.device)  # uint8 [B, H, W, C]
         if blocks * rows > n:
             pixels = torch.cat((pixels, pixels.new_zeros((blocks * rows - n, *pixels.shape[1:]))))
-            sensor = torch.cat((sensor, sensor.new_zeros((blocks * rows - n, sensor.shape[1]))))
-        carries: list[Any] = [None] * blocks if self._carry is None else self._carry
-        predictions, states = [], []
+        features = []
         for b in range(blocks):
-            block = slice(b * rows, (b + 1) * rows)
             # New tensors, never views at an offset: every call sees the same shapes, strides and alignment.
-            frames = pixels[block].permute(0, 3, 1, 2).float().div_(255.0)  # [rows, C, H, W]
-            prediction, state, carries[b] = self.model.step(self.model.encode(frames), sensor[block].clone(), carries[b])
+            frames = pixels[b * rows:(b + 1) * rows].permute(0, 3, 1, 2).float().div_(255.0)  # [rows, C, H, W]
+            encoded = self.model.encode(frames) if self._encode_in_blocks else torch.cat(
+                [self.model.encode(frames[r:r + 1].clone()) for r in range(rows)])
+            features.append(encoded)
+        feature = torch.cat(features)  # [blocks * rows, E]
+        carries: list[Any] = [None] * n if self._carry is None else self._carry
+        predictions, states = [], []
+        for r in range(n):
+            prediction, state, carries[r] = self.model.step(feature[r:r + 1].clone(), sensor[r:r + 1].clone(), carries[r])
             predictions.append(prediction)
             states.append(state)
         self._carry = carries
-        return torch.cat(predictions)[:n], torch.cat(states)[:n]
+        return torch.cat(predictions), torch.cat(states)
