@@ -404,12 +404,15 @@ def test_real_dvc_parallel_repro_equals_serial_and_waits_out_a_held_lock(tmp_pat
 
 @pytest.mark.slow
 def test_real_dvc_a_failing_stage_stops_the_other_and_names_itself(tmp_path):
-    repo = _tiny_repo(tmp_path / "failing", sleep=60)
+    # x@b sleeps 300 s: only a run that did not stop it lasts that long, however busy the
+    # machine (the bound is logical, not a speed target); its output is never written.
+    repo = _tiny_repo(tmp_path / "failing", sleep=300)
     (repo / "fail").touch()
     start = time.perf_counter()
     proc = _parallel(repo, "--jobs", "2", check=False)
     assert proc.returncode == 1, proc.stdout + proc.stderr
-    assert time.perf_counter() - start < 45, "x@b (60 s) was not stopped"
+    assert time.perf_counter() - start < 290, "x@b (300 s) was not stopped"
+    assert not (repo / "b.txt").exists()
     last = proc.stderr.strip().splitlines()[-1]
     assert re.fullmatch(r"movgrasp parallel_repro: error: stage 'x@c' failed \(dvc exit status \d+\); "
                         r"the other stages were stopped", last), proc.stderr
