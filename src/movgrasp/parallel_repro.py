@@ -301,6 +301,17 @@ def plan_pipeline(root: Path, targets: Sequence[str] = ()) -> Plan:
                 {path: tuple(names) for path, names in lock_entries.items()})
 
 
+def _default_interrupt() -> None:
+    """In the stage's process, before exec: SIGINT back to its default action.
+
+    A shell starts background jobs with SIGINT ignored, and the ignoring is inherited
+    through exec (``make repro &``, a CI runner). The stage's command would then outlive
+    :meth:`DvcStageJob.stop`'s SIGINT and DVC be killed by the SIGTERM after it, leaving
+    its locks behind.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 class DvcStageJob:
     """``dvc --wait-for-lock repro --single-item <stage>`` in its own process group, its
     output captured in a file (not a pipe, which a quiet parent would let fill up)."""
@@ -310,7 +321,7 @@ class DvcStageJob:
         self._proc = subprocess.Popen(
             [_dvc(), "--wait-for-lock", "repro", "--single-item", stage],
             cwd=root, stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT,
-            env=dict(env), start_new_session=True,
+            env=dict(env), start_new_session=True, preexec_fn=_default_interrupt,
         )
 
     def poll(self) -> int | None:

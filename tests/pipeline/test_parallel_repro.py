@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -310,8 +311,9 @@ stages:
 TIMES = ".dvc/tmp/times"
 
 
-def _run(cmd, cwd, check=True, timeout=300):
-    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=stage_env(), timeout=timeout)
+def _run(cmd, cwd, check=True, timeout=300, preexec_fn=None):
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=stage_env(), timeout=timeout,
+                          preexec_fn=preexec_fn)
     if check and proc.returncode != 0:
         raise AssertionError(f"{' '.join(map(str, cmd))} failed:\n{proc.stdout}\n{proc.stderr}")
     return proc
@@ -339,8 +341,13 @@ def _times(repo: Path) -> dict[str, tuple[float, float]]:
                    float(next(t for k, i, t in rows if k == "end" and i == item))) for _, item, _ in rows}
 
 
-def _parallel(repo: Path, *args: str, check=True):
-    return _run([sys.executable, "-m", "movgrasp.parallel_repro", *args], repo, check=check)
+def _parallel(repo: Path, *args: str, check=True, preexec_fn=None):
+    return _run([sys.executable, "-m", "movgrasp.parallel_repro", *args], repo, check=check, preexec_fn=preexec_fn)
+
+
+def _ignore_interrupt() -> None:
+    """What a shell does to a background job (``make repro &``, a CI runner): SIGINT ignored."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 @pytest.mark.slow
@@ -403,13 +410,16 @@ def test_real_dvc_parallel_repro_equals_serial_and_waits_out_a_held_lock(tmp_pat
 
 
 @pytest.mark.slow
-def test_real_dvc_a_failing_stage_stops_the_other_and_names_itself(tmp_path):
+@pytest.mark.parametrize("interrupt", ["default", "ignored"])
+def test_real_dvc_a_failing_stage_stops_the_other_and_names_itself(tmp_path, interrupt):
+    """Also when the runner inherits SIGINT ignored: its stages get it back (else x@b's
+    command outlives the SIGINT, DVC is killed by the SIGTERM after it and leaves its lock)."""
     # x@b sleeps 300 s: only a run that did not stop it lasts that long, however busy the
     # machine (the bound is logical, not a speed target); its output is never written.
     repo = _tiny_repo(tmp_path / "failing", sleep=300)
     (repo / "fail").touch()
     start = time.perf_counter()
-    proc = _parallel(repo, "--jobs", "2", check=False)
+    proc = _parallel(repo, "--jobs", "2", check=False, preexec_fn=_ignore_interrupt if interrupt == "ignored" else None)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert time.perf_counter() - start < 290, "x@b (300 s) was not stopped"
     assert not (repo / "b.txt").exists()
