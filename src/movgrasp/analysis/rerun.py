@@ -95,23 +95,11 @@ def _belt_rpm_of(meta: Mapping[str, Any], time: np.ndarray) -> np.ndarray | None
     return np.full(len(time), float(rpm)) if isinstance(rpm, (int, float)) and not isinstance(rpm, bool) else None
 
 
-def _image_shape(path: Path) -> tuple[int, ...]:
-    """A raw log's frame shape from its header, so logs of any camera size are shown."""
-    from movgrasp.data.episode import IMAGE_SHAPE, member_header
-
-    try:
-        with zipfile.ZipFile(path) as archive:
-            shape, _ = member_header(archive, "images.npy", str(path))
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise DataFormatError(f"{path}: not an .npz archive ({exc})") from None
-    return tuple(int(n) for n in shape[1:]) if len(shape) == 4 else IMAGE_SHAPE
-
-
 def trace_from_episode(path: str | Path) -> Trace:
     """A raw teaching log (:func:`movgrasp.data.episode.read_episode`): frames, joints, commands, belt."""
-    from movgrasp.data.episode import read_episode
+    from movgrasp.data.episode import episode_image_shape, read_episode
 
-    episode = read_episode(path, image_shape=_image_shape(Path(path)))
+    episode = read_episode(path, image_shape=episode_image_shape(path))
     meta = episode.meta
     label = " ".join(f"{k} {meta[k]}" for k in ("source", "set", "lane", "belt_rpm", "object") if meta.get(k) is not None)
     return Trace(

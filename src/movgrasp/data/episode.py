@@ -194,6 +194,18 @@ def member_header(
     return shape, dtype
 
 
+def episode_image_shape(path: str | Path) -> tuple[int, ...]:
+    """A raw log's frame shape [H, W, C] from its header, without loading it (logs of any camera size)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            shape, _ = member_header(archive, "images.npy", str(path))
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise DataFormatError(f"{path}: not an .npz archive ({exc})") from None
+    if len(shape) != 4:
+        raise DataFormatError(f"{path}: key 'images' has shape {list(shape)}, expected [T, H, W, 3]")
+    return tuple(int(n) for n in shape[1:])
+
+
 def read_episode(path: str | Path, image_shape: tuple[int, int, int] = IMAGE_SHAPE) -> Episode:
     """Read and validate a raw teaching log; errors name the file and the key."""
     path = Path(path)

@@ -68,7 +68,7 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
-from movgrasp.data.episode import IMAGE_SHAPE, JOINT_DIM, Episode, list_episodes, read_episode, write_episode
+from movgrasp.data.episode import IMAGE_SHAPE, JOINT_DIM, Episode, list_episodes, read_episode, episode_image_shape, write_episode
 from movgrasp.errors import ConfigError, DataFormatError, MovgraspError
 from movgrasp.extras import INSTALL, MissingExtraError
 from movgrasp.io import atomic_dir, write_json
@@ -561,7 +561,7 @@ class _Sequence:
 def _raw_sequences(paths: Sequence[Path]) -> tuple[list[_Sequence], float, str]:
     sequences, fps, first = [], None, None
     for path in paths:
-        episode = read_episode(path, image_shape=tuple(read_episode_shape(path)))
+        episode = read_episode(path, image_shape=tuple(episode_image_shape(path)))
         shape = tuple(episode.images.shape[1:])
         got = float(episode.meta.get("fps", 10.0))
         if first is None:
@@ -575,20 +575,6 @@ def _raw_sequences(paths: Sequence[Path]) -> tuple[list[_Sequence], float, str]:
             "timestamps": [float(t) for t in episode.timestamps], "meta": episode.meta,
         }))
     return sequences, float(fps), "raw"
-
-
-def read_episode_shape(path: Path) -> tuple[int, ...]:
-    """The image shape of a raw log from its header (so logs of any camera size export)."""
-    from movgrasp.data.episode import member_header
-
-    try:
-        with zipfile.ZipFile(path) as archive:
-            shape, _ = member_header(archive, "images.npy", str(path))
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise DataFormatError(f"{path}: not an .npz archive ({exc})") from None
-    if len(shape) != 4:
-        raise DataFormatError(f"{path}: key 'images' has shape {list(shape)}, expected [T, H, W, 3]")
-    return tuple(int(n) for n in shape[1:])
 
 
 def _dataset_sequences(path: Path) -> tuple[list[_Sequence], float, str, dict]:
