@@ -17,6 +17,7 @@ stages:
       - src/movgrasp/stage.py
       - src/movgrasp/errors.py
       - src/movgrasp/io.py
+      - src/movgrasp/vocabulary.py
       - src/movgrasp/world/__init__.py
       - src/movgrasp/world/config.py
       - src/movgrasp/world/env.py
@@ -78,6 +79,7 @@ stages:
       - src/movgrasp/stage.py
       - src/movgrasp/errors.py
       - src/movgrasp/io.py
+      - src/movgrasp/vocabulary.py
       - src/movgrasp/data
       - src/movgrasp/rollout
       - src/movgrasp/world/__init__.py
@@ -142,6 +144,7 @@ stages:
         - src/movgrasp/stage.py
         - src/movgrasp/errors.py
         - src/movgrasp/io.py
+        - src/movgrasp/vocabulary.py
         - src/movgrasp/extras.py
         - src/movgrasp/rollout
         - src/movgrasp/analysis/__init__.py
@@ -206,6 +209,7 @@ stages:
       - src/movgrasp/stage.py
       - src/movgrasp/errors.py
       - src/movgrasp/io.py
+      - src/movgrasp/vocabulary.py
       - src/movgrasp/analysis/__init__.py
       - src/movgrasp/analysis/ablations.py
       - src/movgrasp/analysis/fidelity.py

@@ -15,7 +15,8 @@ import numpy as np
 import pandas as pd
 
 from movgrasp.analysis.stats import wilson_interval
-from movgrasp.analysis.trials import FAILURE_LABELS, TABLE1_CONDITIONS
+from movgrasp.analysis.trials import TABLE1_CONDITIONS
+from movgrasp.vocabulary import FAILURE_LABELS
 
 TABLE1_COLUMNS: tuple[str, ...] = (
     "row", "method", "model", "positions", "condition", "successes", "trials",

@@ -17,6 +17,7 @@ from typing import Iterable, Sequence
 import pandas as pd
 
 from movgrasp.errors import DataFormatError, UpstreamMissingError
+from movgrasp.vocabulary import FAILURE_LABELS
 
 TRIAL_COLUMNS: tuple[str, ...] = (
     "method", "model", "seed", "task", "condition", "lane", "positions", "object",
@@ -24,7 +25,6 @@ TRIAL_COLUMNS: tuple[str, ...] = (
 )
 TASKS: tuple[str, ...] = ("table1", "disturbance", "untaught-objects", "rolling-ball", "irregular")
 POSITIONS: tuple[str, ...] = ("taught", "untaught")
-FAILURE_LABELS: tuple[str, ...] = ("early", "late", "no_reach", "dropped", "knocked", "nan_action")
 BACKENDS: tuple[str, ...] = ("sim", "hardware")
 LANES: tuple[str, ...] = ("A", "B", "C", "D", "E")
 #: The belt conditions of Table I, in the paper's column order.

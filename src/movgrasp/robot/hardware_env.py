@@ -37,10 +37,9 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from movgrasp.errors import ConfigError, HardwareError
+from movgrasp.vocabulary import FAILURE_LABELS
 
 log = logging.getLogger("movgrasp.hardware")
-
-FAILURE_LABELS = ("", "early", "late", "no_reach", "dropped", "knocked", "nan_action")
 
 
 class LoopTimer:
@@ -120,8 +119,9 @@ class KeyboardOperator:
             if answer in ("n", "no"):
                 break
         while True:
-            label = self.input_fn(f"Failure label ({'/'.join(FAILURE_LABELS[1:-1])}, Enter = none) ").strip()
-            if label in FAILURE_LABELS:
+            # nan_action (the last label) is the control loop's own; the prompt does not offer it.
+            label = self.input_fn(f"Failure label ({'/'.join(FAILURE_LABELS[:-1])}, Enter = none) ").strip()
+            if label in ("",) + FAILURE_LABELS:
                 return False, label
 
 

@@ -47,9 +47,10 @@ from movgrasp.rollout.grid import (
     condition_group,
     parse_grid,
 )
-from movgrasp.rollout.labels import FAILURE_LABELS, LabelConfig, label_trial, returned_home
+from movgrasp.rollout.labels import LabelConfig, label_trial, returned_home
 from movgrasp.rollout.loop import LoopConfig, TrialLog
 from movgrasp.rollout.vector import TrialJob, VectorConfig, make_batches, run_batches
+from movgrasp.vocabulary import FAILURE_LABELS
 
 #: Columns of ``trials.csv`` (the trials contract, read by the ``report`` stage).
 TRIAL_COLUMNS: tuple[str, ...] = (

@@ -29,7 +29,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-FAILURE_LABELS: tuple[str, ...] = ("early", "late", "no_reach", "dropped", "knocked", "nan_action")
+from movgrasp.vocabulary import FAILURE_LABELS
 
 
 @dataclass(frozen=True)
@@ -158,5 +158,5 @@ def returned_home(joints: np.ndarray, cfg: LabelConfig = LabelConfig()) -> bool:
 
 
 __all__ = [
-    "FAILURE_LABELS", "LabelConfig", "TrialOutcome", "closing_steps", "held_mask", "label_trial", "returned_home",
+    "LabelConfig", "TrialOutcome", "closing_steps", "held_mask", "label_trial", "returned_home",
 ]

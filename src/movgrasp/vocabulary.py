@@ -1,0 +1,12 @@
+"""The paper's names, defined once: the words that trials, configs and reports share.
+
+Every package imports these from here. This module imports nothing, so the data,
+robot and analysis packages can use the names without loading MuJoCo, Gymnasium or
+torch (``movgrasp/world/__init__.py`` imports the first two).
+"""
+
+from __future__ import annotations
+
+#: Failure labels of a closed-loop trial, as decided by :func:`movgrasp.rollout.labels.label_trial`
+#: (the meaning of each is tabled there); a successful trial carries "".
+FAILURE_LABELS: tuple[str, ...] = ("early", "late", "no_reach", "dropped", "knocked", "nan_action")
