@@ -1,150 +1,18 @@
 """Every pipeline stage's `deps` in `dvc.yaml` cover the code the stage runs.
 
-The closure is derived statically with `ast` from `src/movgrasp/<stage>.py`: module-level
-and function-level (lazy) imports alike, so the hardware paths that only import inside a
-function (evaluate's hardware backend, teach's hardware source) count too. Importing a
-submodule executes its packages' `__init__.py` files (and `python -m movgrasp.<stage>`
-executes `movgrasp/__init__.py`), so those are in the closure as well. `from pkg import
-name` reaches `pkg/name.py` when that is a module. `importlib.import_module` with a
-computed name (the lazy `__getattr__` of `teleop` and `robot.dynamixel`) reaches every
-module named by a string literal of that file, prefixed by the f-string's literal or
-`{__name__}.` head when there is one. Only `movgrasp.*` modules are followed. A module
-that opens `importlib.resources.files("movgrasp.<pkg>")` brings in that package's data
-files (the `package-data` of pyproject.toml: the twin's MuJoCo XML).
+The closure is derived statically with `ast` from `src/movgrasp/<stage>.py` by
+`movgrasp.imports.import_closure` (lazy imports, packages' `__init__.py`, computed
+`import_module` names and package data included; its docstring says how).
 """
 
 from __future__ import annotations
 
-import ast
-import functools
-import tomllib
 from pathlib import Path
 
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parents[2]
-SRC = ROOT / "src"
-PACKAGE = "movgrasp"
-
-
-def module_file(name: str) -> Path | None:
-    """The file Python executes for module ``name`` under ``src/``, or None if there is none."""
-    if not all(part.isidentifier() for part in name.split(".")):
-        return None
-    base = SRC.joinpath(*name.split("."))
-    if (base / "__init__.py").is_file():
-        return base / "__init__.py"
-    if base.with_suffix(".py").is_file():
-        return base.with_suffix(".py")
-    return None
-
-
-def _is_ours(name: str) -> bool:
-    return name == PACKAGE or name.startswith(PACKAGE + ".")
-
-
-def _is_import_module(func: ast.expr) -> bool:
-    return (isinstance(func, ast.Name) and func.id == "import_module") or (
-        isinstance(func, ast.Attribute) and func.attr == "import_module"
-    )
-
-
-def _dynamic_candidates(arg: ast.expr, module: str, literals: set[str]) -> set[str]:
-    """Modules a computed ``import_module(arg)`` can reach: literal names of the file, with a prefix."""
-    if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
-        return {arg.value}
-    prefix = ""
-    if isinstance(arg, ast.JoinedStr):
-        for part in arg.values:
-            if isinstance(part, ast.Constant):
-                prefix += part.value
-            elif isinstance(part.value, ast.Name) and part.value.id == "__name__":
-                prefix += module
-            else:
-                break
-    found = {prefix + s for s in literals if module_file(prefix + s) is not None and _is_ours(prefix + s)}
-    if not found:
-        raise AssertionError(f"{module}: cannot resolve the computed import {ast.unparse(arg)}")
-    return found
-
-
-@functools.cache
-def _parse(path: Path) -> ast.Module:
-    return ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-
-
-@functools.cache
-def package_data_files() -> tuple[Path, ...]:
-    """Every file the ``package-data`` globs of pyproject.toml name (absolute paths)."""
-    config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
-    globs = config.get("tool", {}).get("setuptools", {}).get("package-data", {})
-    base = {name: SRC.joinpath(*name.split(".")) for name in globs}
-    return tuple(sorted(f for name, patterns in globs.items() for p in patterns for f in base[name].glob(p)))
-
-
-def resource_files(path: Path) -> set[Path]:
-    """Package data the module opens with ``resources.files("<literal package>")``."""
-    found: set[Path] = set()
-    for node in ast.walk(_parse(path)):
-        if (
-            isinstance(node, ast.Call)
-            and isinstance(node.func, (ast.Attribute, ast.Name))
-            and getattr(node.func, "attr", getattr(node.func, "id", None)) == "files"
-            and node.args
-            and isinstance(node.args[0], ast.Constant)
-            and isinstance(node.args[0].value, str)
-            and _is_ours(node.args[0].value)
-        ):
-            folder = SRC.joinpath(*node.args[0].value.split("."))
-            data = {f for f in package_data_files() if folder in f.parents}
-            assert data, f"{path}: opens resources of {node.args[0].value}, which has no package-data"
-            found |= data
-    return found
-
-
-def imported_names(module: str, path: Path) -> set[str]:
-    """Every dotted name ``module`` may import, anywhere in the file (some are attributes, not modules)."""
-    tree = _parse(path)
-    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
-    literals = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
-    names: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                parts = package.split(".")
-                parts = parts[: len(parts) - (node.level - 1)]
-                base = ".".join(parts + ([node.module] if node.module else []))
-            else:
-                base = node.module or ""
-            names.add(base)
-            names.update(f"{base}.{alias.name}" for alias in node.names if alias.name != "*")
-        elif isinstance(node, ast.Call) and _is_import_module(node.func) and node.args:
-            names |= _dynamic_candidates(node.args[0], module, literals)
-    return names
-
-
-def import_closure(entry: str) -> set[Path]:
-    """The files, relative to the repository root, that running module ``entry`` may execute or open."""
-    seen: set[str] = set()
-    data: set[Path] = set()
-    todo = [entry]
-    while todo:
-        name = todo.pop()
-        if not _is_ours(name):
-            continue
-        parts = name.split(".")
-        # Importing a.b.c executes a/__init__.py, a/b/__init__.py, then c.
-        for i in range(1, len(parts) + 1):
-            prefix = ".".join(parts[:i])
-            if prefix in seen or module_file(prefix) is None:
-                continue
-            seen.add(prefix)
-            todo.extend(imported_names(prefix, module_file(prefix)))
-            data |= resource_files(module_file(prefix))
-    return {f.relative_to(ROOT) for f in data | {module_file(m) for m in seen}}
+from movgrasp.imports import PACKAGE, ROOT, import_closure, module_file
 
 
 def uncovered(closure: set[Path], deps: list[str]) -> list[Path]:

@@ -1,0 +1,31 @@
+"""`movgrasp.imports`: the static import graph (cycles, groups, the package picture)."""
+
+from __future__ import annotations
+
+from movgrasp.imports import cycles, draw_packages, group, module_edges, modules, package_edges
+
+
+def test_cycles_finds_each_strongly_connected_component_once():
+    edges = {"a": {"b"}, "b": {"c"}, "c": {"a", "d"}, "d": {"e"}, "e": {"d"}, "f": {"a"}}
+    assert cycles(edges) == [["a", "b", "c"], ["d", "e"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_module_edges_resolve_to_modules_of_the_package():
+    edges = module_edges()
+    assert set(edges) == set(modules())
+    assert all(t in edges for targets in edges.values() for t in targets)
+    # from-imports of a name resolve to the module that defines it; lazy imports count
+    assert "movgrasp.models.policy" in edges["movgrasp.evaluate"] or "movgrasp.rollout.evaluate" in edges["movgrasp.evaluate"]
+    assert "movgrasp.stage" in edges["movgrasp.train"]
+
+
+def test_groups_and_the_picture(tmp_path):
+    assert group("movgrasp") == group("movgrasp.errors") == "common"
+    assert group("movgrasp.train") == "stages" and group("movgrasp.smoke") == "tooling"
+    assert group("movgrasp.robot.dynamixel.bus") == "robot"
+    graph = package_edges(module_edges())
+    assert not graph.get("common")  # the common helpers import no other group: the bottom layer
+    assert "data" in graph["models"]
+    draw_packages(tmp_path / "graph.png")
+    assert (tmp_path / "graph.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
