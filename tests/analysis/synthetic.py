@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from movgrasp.analysis.trials import TABLE1_CONDITIONS, TRIAL_COLUMNS
+from movgrasp.analysis.trials import TABLE1_CONDITIONS
 from movgrasp.io import save_npz, write_csv
+from movgrasp.vocabulary import TRIAL_COLUMNS
 
 TAUGHT = ("A", "C", "E")
 

@@ -12,8 +12,9 @@ from movgrasp.analysis.tables import (
     table1_latex,
     table1_markdown,
 )
-from movgrasp.analysis.trials import TRIAL_COLUMNS, read_trials, read_trials_files
+from movgrasp.analysis.trials import read_trials, read_trials_files
 from movgrasp.errors import DataFormatError, UpstreamMissingError
+from movgrasp.vocabulary import TRIAL_COLUMNS
 
 from .synthetic import trial_rows, write_trials
 

@@ -145,7 +145,7 @@ def test_report_trials_file_that_is_not_text(tmp_path):
 
 
 def test_report_trials_file_with_a_bad_row(tmp_path):
-    from movgrasp.analysis.trials import TRIAL_COLUMNS
+    from movgrasp.vocabulary import TRIAL_COLUMNS
 
     row = ["proposed", "lstm", "0", "table1", "fixed-50", "Z", "taught", "red_cylinder", "0", "100000", "1", "",
            "3.1", "14.0", "sim"]

@@ -19,11 +19,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from movgrasp.analysis.trials import TRIAL_COLUMNS, read_trials
+from movgrasp.analysis.trials import read_trials
 from movgrasp.data.dataset import KEYS as DATASET_KEYS
 from movgrasp.data.dataset import load_dataset
 from movgrasp.data.episode import read_episode
 from movgrasp.errors import DataFormatError
+from movgrasp.vocabulary import TRIAL_COLUMNS
 
 from faultkit import make_dataset
 

@@ -11,12 +11,12 @@ import yaml
 from movgrasp.analysis.trials import read_trials
 from movgrasp.errors import CheckpointError, ConfigError
 from movgrasp.rollout.evaluate import (
-    TRIAL_COLUMNS,
     IdealPolicy,
     RunInfo,
     eval_config_from_mapping,
     evaluate_policy,
 )
+from movgrasp.vocabulary import TRIAL_COLUMNS
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "eval" / "default.yaml"
 RUN = RunInfo("proposed", "ideal", 0)

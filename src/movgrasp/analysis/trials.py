@@ -17,12 +17,8 @@ from typing import Iterable, Sequence
 import pandas as pd
 
 from movgrasp.errors import DataFormatError, UpstreamMissingError
-from movgrasp.vocabulary import FAILURE_LABELS
+from movgrasp.vocabulary import FAILURE_LABELS, TRIAL_COLUMNS
 
-TRIAL_COLUMNS: tuple[str, ...] = (
-    "method", "model", "seed", "task", "condition", "lane", "positions", "object",
-    "trial", "trial_seed", "success", "failure", "grasp_time", "episode_time", "backend",
-)
 TASKS: tuple[str, ...] = ("table1", "disturbance", "untaught-objects", "rolling-ball", "irregular")
 POSITIONS: tuple[str, ...] = ("taught", "untaught")
 BACKENDS: tuple[str, ...] = ("sim", "hardware")

@@ -5,7 +5,7 @@ trial in closed loop, lock-step batched over worker processes
 (:mod:`movgrasp.rollout.vector`), labels each failure (:mod:`movgrasp.rollout.labels`)
 and writes into ``out_dir``:
 
-``trials.csv``        one row per trial, the trials contract's columns (:data:`TRIAL_COLUMNS`)
+``trials.csv``        one row per trial, the trials contract's columns (:data:`~movgrasp.vocabulary.TRIAL_COLUMNS`)
 ``metrics.json``      success per condition group (taught/untaught x fixed/step/random),
                       per Table I cell, per task, per object, and the share of each failure label
 ``videos/``           ``<task>-success.gif`` and ``<task>-failure.gif`` (the first of each, in grid order)
@@ -50,13 +50,8 @@ from movgrasp.rollout.grid import (
 from movgrasp.rollout.labels import LabelConfig, label_trial, returned_home
 from movgrasp.rollout.loop import LoopConfig, TrialLog
 from movgrasp.rollout.vector import TrialJob, VectorConfig, make_batches, run_batches
-from movgrasp.vocabulary import FAILURE_LABELS
+from movgrasp.vocabulary import FAILURE_LABELS, TRIAL_COLUMNS
 
-#: Columns of ``trials.csv`` (the trials contract, read by the ``report`` stage).
-TRIAL_COLUMNS: tuple[str, ...] = (
-    "method", "model", "seed", "task", "condition", "lane", "positions", "object",
-    "trial", "trial_seed", "success", "failure", "grasp_time", "episode_time", "backend",
-)
 VIDEO_FORMATS = ("gif", "mp4")
 #: ``eval.record``: recordings written beside the videos, of the same trials (``none``: videos only).
 RECORD_FORMATS = ("none", "rerun")
@@ -732,7 +727,7 @@ def _write_outputs(
 
 
 __all__ = [
-    "TRIAL_COLUMNS", "ArmFacts", "EvalConfig", "EvalResult", "EventConfig", "IdealPolicy", "MediaConfig", "RunInfo",
+    "ArmFacts", "EvalConfig", "EvalResult", "EventConfig", "IdealPolicy", "MediaConfig", "RunInfo",
     "compute_metrics", "eval_config_from_mapping", "evaluate_policy", "hardware_arm_facts", "hardware_reset_options",
     "load_policy", "make_sim_env", "sim_arm_facts", "sim_reset_options", "summarise_logs",
 ]
