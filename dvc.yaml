@@ -110,6 +110,7 @@ stages:
         - src/movgrasp/stage.py
         - src/movgrasp/errors.py
         - src/movgrasp/io.py
+        - src/movgrasp/vocabulary.py
         - src/movgrasp/models
         - src/movgrasp/data
         - src/movgrasp/analysis/__init__.py

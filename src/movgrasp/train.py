@@ -40,6 +40,7 @@ def train_from_config(cfg: DictConfig) -> dict[str, Any]:
     from movgrasp.errors import ConfigError
     from movgrasp.models.lightning_module import train_config_from_mapping, train_model, trainer_config_from_mapping
     from movgrasp.models.policies import model_config_from_mapping
+    from movgrasp.vocabulary import run_name
 
     for logger in ("pytorch_lightning", "lightning_fabric", "lightning"):
         logging.getLogger(logger).setLevel(logging.WARNING)  # no banners or tips on the stage's stderr
@@ -65,7 +66,7 @@ def train_from_config(cfg: DictConfig) -> dict[str, Any]:
         if not isinstance(paths.get(key), str):
             raise ConfigError(f"paths.{key}: missing (a folder path)")
     datasets = Path(paths["datasets"])
-    out_dir = Path(output_root(paths["models"])) / f"{method}-{model}-s{seed}"
+    out_dir = Path(output_root(paths["models"])) / run_name(method, model, seed)
     start = time.perf_counter()
     metrics = train_model(
         name=model,

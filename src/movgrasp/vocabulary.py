@@ -16,3 +16,9 @@ TRIAL_COLUMNS: tuple[str, ...] = (
     "method", "model", "seed", "task", "condition", "lane", "positions", "object",
     "trial", "trial_seed", "success", "failure", "grasp_time", "episode_time", "backend",
 )
+
+
+def run_name(method: str, model: str, seed: int) -> str:
+    """The name of one trained policy, ``<method>-<model>-s<seed>``: its folder under ``models/`` and
+    ``results/`` and its key in ``runs`` (params.yaml)."""
+    return f"{method}-{model}-s{int(seed)}"

@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from movgrasp.compose import compose_params
+from movgrasp.vocabulary import run_name
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -24,7 +25,7 @@ def test_every_experiment_composes_with_runs(experiment):
     cfg = yaml.safe_load(compose_params(ROOT / "conf", [f"experiment={experiment}"]))
     assert cfg["runs"], f"experiment {experiment} trains nothing"
     for name, run in cfg["runs"].items():
-        assert name == f"{run['method']}-{run['model']}-s{run['seed']}"
+        assert name == run_name(run["method"], run["model"], run["seed"])
         assert run["model"] in cfg["models"]
         assert run["method"] in ("proposed", "conventional")
 

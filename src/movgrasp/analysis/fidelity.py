@@ -21,6 +21,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from movgrasp.vocabulary import run_name
+
 #: Table I conditions whose speeds the proposed datasets contain (50 rpm x ratios 1, 1.5, 2).
 TRAINING_CONDITIONS: tuple[str, ...] = ("fixed-50", "fixed-75", "fixed-100")
 
@@ -38,7 +40,7 @@ def training_condition_table(trials: pd.DataFrame, task: str, taught_lanes: list
     part = trials[(trials["task"] == task) & trials["lane"].isin(taught_lanes) & trials["condition"].isin(TRAINING_CONDITIONS)]
     rows = []
     for (method, model, seed), runs in part.groupby(["method", "model", "seed"], sort=True):
-        row = {"run": f"{method}-{model}-s{int(seed)}"}
+        row = {"run": run_name(method, model, seed)}
         for condition in TRAINING_CONDITIONS:
             cell = runs[runs["condition"] == condition]
             row[f"{condition}_successes"], row[f"{condition}_trials"] = int(cell["success"].sum()), len(cell)

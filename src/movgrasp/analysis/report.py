@@ -43,6 +43,7 @@ from movgrasp.analysis.tables import (
 from movgrasp.analysis.trials import LANES, find_trials, has_collisions, read_trials_files
 from movgrasp.errors import ConfigError, DataFormatError, UpstreamMissingError
 from movgrasp.io import write_csv, write_json, write_text
+from movgrasp.vocabulary import run_name
 
 #: Files the stage writes, relative to the output folder (the DVC outs of ``report``).
 OUTPUTS: tuple[str, ...] = (
@@ -136,11 +137,6 @@ def locate_trials(cfg: ReportConfig) -> list[Path]:
     if not found:
         raise UpstreamMissingError(str(results / "<run>" / "trials.csv"), "evaluate")
     return found
-
-
-def run_name(method: str, model: str, seed: int) -> str:
-    """The run folder name used by ``train`` and ``evaluate``: ``<method>-<model>-s<seed>``."""
-    return f"{method}-{model}-s{int(seed)}"
 
 
 def pca_patterns(cfg: ReportConfig):
@@ -486,7 +482,7 @@ def _sweep_summary(trials: pd.DataFrame, cfg: ReportConfig) -> pd.DataFrame:
         overrides = " ".join(loaded)
         row = {"job": str(job.relative_to(root)) if job != root and root in job.parents else ".", "trials_file": str(Path(source).relative_to(root)),
                "overrides": overrides,
-               "policies": " ".join(sorted({f"{m}-{mo}-s{s}" for m, mo, s in zip(group["method"], group["model"], group["seed"])})),
+               "policies": " ".join(sorted({run_name(m, mo, s) for m, mo, s in zip(group["method"], group["model"], group["seed"])})),
                "trials": len(group), "success_rate": float(group["success"].mean())}
         for positions in ("taught", "untaught"):
             part = group[(group["task"] == cfg.tables.table1_task) & (group["positions"] == positions)]
@@ -502,7 +498,7 @@ def _sweep_attention(trials: pd.DataFrame, configurations: dict[str, str], root:
     for source, group in trials.groupby("source", sort=True):
         job = job_overrides(source, root)[0]
         for (method, model, seed), _ in group.groupby(["method", "model", "seed"]):
-            path = job / "models" / f"{method}-{model}-s{seed}" / "metrics.json"
+            path = job / "models" / run_name(method, model, seed) / "metrics.json"
             try:
                 entry = json.loads(path.read_text(encoding="utf-8")).get("attention") if path.is_file() else None
             except (json.JSONDecodeError, AttributeError, UnicodeDecodeError):

@@ -50,7 +50,7 @@ from movgrasp.rollout.grid import (
 from movgrasp.rollout.labels import LabelConfig, label_trial, returned_home
 from movgrasp.rollout.loop import LoopConfig, TrialLog
 from movgrasp.rollout.vector import TrialJob, VectorConfig, make_batches, run_batches
-from movgrasp.vocabulary import FAILURE_LABELS, TRIAL_COLUMNS
+from movgrasp.vocabulary import FAILURE_LABELS, TRIAL_COLUMNS, run_name
 
 VIDEO_FORMATS = ("gif", "mp4")
 #: ``eval.record``: recordings written beside the videos, of the same trials (``none``: videos only).
@@ -127,7 +127,7 @@ class RunInfo:
 
     @property
     def name(self) -> str:
-        return f"{self.method}-{self.model}-s{self.seed}"
+        return run_name(self.method, self.model, self.seed)
 
 
 _EVAL_KEYS = {
