@@ -58,6 +58,7 @@ stages:
       - src/movgrasp/stage.py
       - src/movgrasp/errors.py
       - src/movgrasp/io.py
+      - src/movgrasp/vocabulary.py
       - src/movgrasp/data
       - src/movgrasp/analysis/__init__.py
       - src/movgrasp/analysis/augmentation_figure.py

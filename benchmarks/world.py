@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from benchmarks import repeat, summarize
-from movgrasp.rollout.grid import CONDITIONS, LANES
+from movgrasp.vocabulary import CONDITIONS, LANES
 from movgrasp.rollout.loop import LoopConfig, run_trial
 from movgrasp.world import BeltProfile, ConveyorGraspEnv, WorldConfig
 

@@ -7,6 +7,17 @@ torch (``movgrasp/world/__init__.py`` imports the first two).
 
 from __future__ import annotations
 
+#: Lanes across the belt (paper Fig. 3(b)), A nearest the robot; the index is part of the trial seed
+#: (:func:`movgrasp.rollout.grid.trial_seed`: never reorder).
+LANES: tuple[str, ...] = ("A", "B", "C", "D", "E")
+#: Lanes taught by demonstration (paper section IV-B); the others are untaught.
+TAUGHT_LANES: tuple[str, ...] = ("A", "C", "E")
+#: Belt conditions of Table I, in the paper's column order; the index is part of the trial seed.
+CONDITIONS: tuple[str, ...] = (
+    "fixed-50", "fixed-68", "fixed-75", "fixed-88", "fixed-100", "step-50-100", "step-100-50", "random",
+)
+#: Evaluation tasks (paper section V), in report order; the index is part of the trial seed.
+TASKS: tuple[str, ...] = ("table1", "disturbance", "untaught-objects", "rolling-ball", "irregular")
 #: Failure labels of a closed-loop trial, as decided by :func:`movgrasp.rollout.labels.label_trial`
 #: (the meaning of each is tabled there); a successful trial carries "".
 FAILURE_LABELS: tuple[str, ...] = ("early", "late", "no_reach", "dropped", "knocked", "nan_action")

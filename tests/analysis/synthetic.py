@@ -8,14 +8,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from movgrasp.analysis.trials import TABLE1_CONDITIONS
 from movgrasp.io import save_npz, write_csv
-from movgrasp.vocabulary import TRIAL_COLUMNS
+from movgrasp.vocabulary import CONDITIONS, TRIAL_COLUMNS
 
 TAUGHT = ("A", "C", "E")
 
 
-def trial_rows(method, model, seed, rate, trials_per_cell=4, task="table1", conditions=TABLE1_CONDITIONS,
+def trial_rows(method, model, seed, rate, trials_per_cell=4, task="table1", conditions=CONDITIONS,
                lanes=("A", "B", "C", "D", "E"), obj="red_cylinder", rng=None, failure="late"):
     """Rows with ``rate(condition, lane)`` successes per cell (exact: round(rate * n))."""
     rows = []

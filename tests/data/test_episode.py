@@ -136,11 +136,9 @@ def test_good_and_absent_meta_fields_are_accepted(tmp_path):
 
 def test_meta_vocabulary_matches_the_twin():
     from movgrasp.data import episode
-    from movgrasp.world.config import LANE_NAMES
     from movgrasp.world.objects import OBJECTS
     from movgrasp.world.profiles import KINDS
 
-    assert episode.META_LANES == LANE_NAMES
     assert set(episode.META_OBJECTS) == set(OBJECTS)
     assert episode.META_PROFILE_KINDS == KINDS
 

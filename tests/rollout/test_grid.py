@@ -6,7 +6,8 @@ import pytest
 import yaml
 
 from movgrasp.errors import ConfigError
-from movgrasp.rollout.grid import CONDITIONS, LANES, TAUGHT_LANES, build_trials, parse_grid, trial_seed
+from movgrasp.rollout.grid import build_trials, parse_grid, trial_seed
+from movgrasp.vocabulary import CONDITIONS, LANES, TAUGHT_LANES
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "eval" / "default.yaml"
 

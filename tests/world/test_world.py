@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from movgrasp.errors import ConfigError
-from movgrasp.world import CONDITIONS, ENV_ID, OBJECTS, BeltProfile, ConveyorGraspEnv, WorldConfig
+from movgrasp.vocabulary import CONDITIONS
+from movgrasp.world import ENV_ID, OBJECTS, BeltProfile, ConveyorGraspEnv, WorldConfig
 from movgrasp.world.kinematics import forward, inverse_down
 
 INFO_KEYS = {

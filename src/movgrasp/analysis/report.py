@@ -40,10 +40,10 @@ from movgrasp.analysis.tables import (
     table1_latex,
     table1_markdown,
 )
-from movgrasp.analysis.trials import LANES, find_trials, has_collisions, read_trials_files
+from movgrasp.analysis.trials import find_trials, has_collisions, read_trials_files
 from movgrasp.errors import ConfigError, DataFormatError, UpstreamMissingError
 from movgrasp.io import write_csv, write_json, write_text
-from movgrasp.vocabulary import run_name
+from movgrasp.vocabulary import CONDITIONS, LANES, TAUGHT_LANES, run_name
 
 #: Files the stage writes, relative to the output folder (the DVC outs of ``report``).
 OUTPUTS: tuple[str, ...] = (
@@ -69,7 +69,7 @@ class PCAConfig:
     source: str = "slow"                  # teach set (folder of paths.raw) the patterns are made from
     speed_ratios: list[float] = field(default_factory=lambda: [1.0, 1.5, 2.0])  # 50, 75, 100 rpm
     delay_steps: int = 0                  # phase of every pattern
-    lanes: list[str] = field(default_factory=lambda: ["A", "C", "E"])  # the taught lanes
+    lanes: list[str] = field(default_factory=lambda: list(TAUGHT_LANES))  # the taught lanes
     base_rpm: float = 50.0                # belt speed of the slow demonstrations (ratio 1)
     length: int = 140                     # steps per pattern (end padded, masked)
     crop_delayed_tail: bool = True        # as augment.crop_delayed_tail
@@ -90,7 +90,7 @@ class ReportConfig:
     out_dir: str = "reports"              # where tables/, figures/ and report.md go
     sweep_dir: str | None = None          # summarise every */trials.csv below this folder instead
     runs: list[str] = field(default_factory=list)  # run names expected in results_dir; empty = every subfolder
-    taught_lanes: list[str] = field(default_factory=lambda: ["A", "C", "E"])
+    taught_lanes: list[str] = field(default_factory=lambda: list(TAUGHT_LANES))
     lanes: list[str] = field(default_factory=lambda: list(LANES))
     fps: float = 10.0                     # control rate [Hz]
     comparison_margin: float = 0.05       # differences below this are read as "about equal"
@@ -541,12 +541,11 @@ def check_config(cfg: ReportConfig) -> None:
     tc = cfg.tables
     if not 0 < tc.confidence < 1:
         raise ConfigError(f"report.tables.confidence must lie in (0, 1), got {tc.confidence}")
-    from movgrasp.analysis.trials import TABLE1_CONDITIONS
 
-    bad = [c for c in tc.conditions if c not in TABLE1_CONDITIONS]
+    bad = [c for c in tc.conditions if c not in CONDITIONS]
     if bad or not tc.conditions or len(set(tc.conditions)) != len(tc.conditions):
         raise ConfigError(f"report.tables.conditions: {list(tc.conditions)} must be distinct Table I conditions "
-                          f"from {list(TABLE1_CONDITIONS)}")
+                          f"from {list(CONDITIONS)}")
     bad = [lane for lane in cfg.taught_lanes + cfg.lanes + cfg.pca.lanes if lane not in LANES]
     if bad:
         raise ConfigError(f"report lanes {bad} unknown (allowed: {list(LANES)})")

@@ -15,22 +15,21 @@ import numpy as np
 import pandas as pd
 
 from movgrasp.analysis.stats import wilson_interval
-from movgrasp.analysis.trials import TABLE1_CONDITIONS
-from movgrasp.vocabulary import FAILURE_LABELS
+from movgrasp.vocabulary import CONDITIONS, FAILURE_LABELS, TASKS
 
 TABLE1_COLUMNS: tuple[str, ...] = (
     "row", "method", "model", "positions", "condition", "successes", "trials",
     "success_rate", "ci_low", "ci_high", "paper_success_rate",
 )
-ROBUSTNESS_TASKS: tuple[str, ...] = ("disturbance", "untaught-objects", "rolling-ball", "irregular")
+ROBUSTNESS_TASKS: tuple[str, ...] = tuple(t for t in TASKS if t != "table1")
 
 #: Paper Table I, success rate (0-1) per (method, positions) and condition. The paper
 #: ran only the LSTM, so these cells belong to the ``primary_model`` rows (a)-(d).
 PAPER_TABLE1: dict[tuple[str, str], dict[str, float]] = {
-    ("conventional", "taught"): {c: (0.8 if c == "step-100-50" else 1.0) for c in TABLE1_CONDITIONS},
-    ("conventional", "untaught"): {c: 0.0 for c in TABLE1_CONDITIONS},
-    ("proposed", "taught"): {c: 1.0 for c in TABLE1_CONDITIONS},
-    ("proposed", "untaught"): {c: 1.0 for c in TABLE1_CONDITIONS},
+    ("conventional", "taught"): {c: (0.8 if c == "step-100-50" else 1.0) for c in CONDITIONS},
+    ("conventional", "untaught"): {c: 0.0 for c in CONDITIONS},
+    ("proposed", "taught"): {c: 1.0 for c in CONDITIONS},
+    ("proposed", "untaught"): {c: 1.0 for c in CONDITIONS},
 }
 #: Row letters and labels of the paper's Table I.
 PAPER_ROWS: tuple[tuple[str, str, str, str], ...] = (
@@ -58,7 +57,7 @@ PAPER_UNTAUGHT_OBJECTS: tuple[tuple[str, float | None, str], ...] = (
 class TableConfig:
     """How the tables are built (``report.tables`` in ``conf/report/default.yaml``)."""
 
-    conditions: list[str] = field(default_factory=lambda: list(TABLE1_CONDITIONS))  # Table I columns, in order
+    conditions: list[str] = field(default_factory=lambda: list(CONDITIONS))  # Table I columns, in order
     primary_model: str = "lstm"      # the paper's model: its proposed/conventional runs are rows (a)-(d)
     confidence: float = 0.95         # Wilson interval level
     table1_task: str = "table1"      # the trials' task value that feeds Table I

@@ -17,16 +17,10 @@ from typing import Iterable, Sequence
 import pandas as pd
 
 from movgrasp.errors import DataFormatError, UpstreamMissingError
-from movgrasp.vocabulary import FAILURE_LABELS, TRIAL_COLUMNS
+from movgrasp.vocabulary import CONDITIONS, FAILURE_LABELS, LANES, TASKS, TAUGHT_LANES, TRIAL_COLUMNS
 
-TASKS: tuple[str, ...] = ("table1", "disturbance", "untaught-objects", "rolling-ball", "irregular")
 POSITIONS: tuple[str, ...] = ("taught", "untaught")
 BACKENDS: tuple[str, ...] = ("sim", "hardware")
-LANES: tuple[str, ...] = ("A", "B", "C", "D", "E")
-#: The belt conditions of Table I, in the paper's column order.
-TABLE1_CONDITIONS: tuple[str, ...] = (
-    "fixed-50", "fixed-68", "fixed-75", "fixed-88", "fixed-100", "step-50-100", "step-100-50", "random",
-)
 _CONDITION = re.compile(r"^(fixed-\d+(\.\d+)?|step-\d+(\.\d+)?-\d+(\.\d+)?|random)$")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 #: Extra column added by the reader: the file each row came from.
@@ -69,7 +63,7 @@ def _check_allowed(frame: pd.DataFrame, column: str, allowed: Iterable[str], pat
         raise _fail(path, f"line {row + 2}: column {column!r} has unknown value {frame[column].iloc[row]!r} (allowed: {shown})")
 
 
-def read_trials(path: str | Path, taught_lanes: Sequence[str] = ("A", "C", "E")) -> pd.DataFrame:
+def read_trials(path: str | Path, taught_lanes: Sequence[str] = TAUGHT_LANES) -> pd.DataFrame:
     """Read one ``trials.csv`` and validate it against the trials contract.
 
     Returns a DataFrame with typed columns (``seed``, ``trial``, ``trial_seed``,
@@ -118,11 +112,11 @@ def read_trials(path: str | Path, taught_lanes: Sequence[str] = ("A", "C", "E"))
         row = int(bad.to_numpy().nonzero()[0][0])
         raise _fail(path, f"line {row + 2}: column 'condition' has unknown value {frame['condition'].iloc[row]!r} "
                           "(allowed: fixed-<rpm>, step-<rpm>-<rpm>, random)")
-    bad = (frame["task"] == "table1") & ~frame["condition"].isin(TABLE1_CONDITIONS)
+    bad = (frame["task"] == "table1") & ~frame["condition"].isin(CONDITIONS)
     if bad.any():
         row = int(bad.to_numpy().nonzero()[0][0])
         raise _fail(path, f"line {row + 2}: task 'table1' has condition {frame['condition'].iloc[row]!r}, "
-                          f"not one of Table I's {list(TABLE1_CONDITIONS)}")
+                          f"not one of Table I's {list(CONDITIONS)}")
     expected = frame["lane"].map(lambda lane: "taught" if lane in taught_lanes else "untaught")
     bad = expected != frame["positions"]
     if bad.any():
@@ -146,7 +140,7 @@ def read_trials(path: str | Path, taught_lanes: Sequence[str] = ("A", "C", "E"))
 
 
 def read_trials_files(
-    paths: Sequence[str | Path], taught_lanes: Sequence[str] = ("A", "C", "E"), allow_duplicates: bool = False
+    paths: Sequence[str | Path], taught_lanes: Sequence[str] = TAUGHT_LANES, allow_duplicates: bool = False
 ) -> pd.DataFrame:
     """Read and concatenate several trials files.
 

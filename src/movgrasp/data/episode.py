@@ -30,6 +30,7 @@ import numpy as np
 
 from movgrasp.errors import DataFormatError
 from movgrasp.io import save_npz
+from movgrasp.vocabulary import LANES
 
 IMAGE_SHAPE = (64, 128, 3)
 JOINT_DIM = 5
@@ -39,11 +40,10 @@ MIN_STEPS = 2
 MAX_STEPS = 6000
 
 _KEYS = ("images", "joints", "commands", "timestamps", "meta")
-# Vocabulary of the meta fields the stages read. Copies of movgrasp.world.config.LANE_NAMES,
+# Vocabulary of the meta fields the stages read: lanes from movgrasp.vocabulary; copies of
 # movgrasp.world.objects.OBJECTS and movgrasp.world.profiles.KINDS: importing any movgrasp.world
 # module runs movgrasp/world/__init__.py, which imports MuJoCo and Gymnasium, and the data
 # package stays free of them. tests/data/test_episode.py checks the copies against the twin.
-META_LANES = ("A", "B", "C", "D", "E")
 META_OBJECTS = (
     "blue_container", "red_apple", "red_ball", "red_box", "red_cylinder", "red_cylinder_large", "silver_can",
 )
@@ -126,8 +126,8 @@ def check_meta(meta: dict[str, Any], where: str) -> None:
     def bad(name: str, expected: str) -> DataFormatError:
         return DataFormatError(f"{where}: key 'meta' field '{name}' is {meta[name]!r}; expected {expected}")
 
-    if meta.get("lane") is not None and meta["lane"] not in META_LANES:
-        raise bad("lane", f"one of {', '.join(META_LANES)}")
+    if meta.get("lane") is not None and meta["lane"] not in LANES:
+        raise bad("lane", f"one of {', '.join(LANES)}")
     if meta.get("object") is not None and meta["object"] not in META_OBJECTS:
         raise bad("object", f"one of {', '.join(META_OBJECTS)}")
     for name in ("belt_rpm", "fps"):

@@ -8,13 +8,13 @@ batching, failure labels and the ``evaluate`` stage's library entry.
 ``evaluate``  one policy over the configured tasks -> trials.csv, metrics.json, videos
 """
 
-from movgrasp.rollout.grid import CONDITIONS, LANES, TASKS, TAUGHT_LANES, TrialSpec, build_trials, parse_grid
+from movgrasp.rollout.grid import TrialSpec, build_trials, parse_grid
 from movgrasp.rollout.labels import LabelConfig, label_trial
 from movgrasp.rollout.loop import LoopConfig, PolicyLike, TrialLog, clip_command, run_trial
 from movgrasp.rollout.vector import TrialJob, VectorConfig, run_lockstep
 
 __all__ = [
-    "CONDITIONS", "LANES", "TASKS", "TAUGHT_LANES", "LabelConfig", "LoopConfig", "PolicyLike",
+    "LabelConfig", "LoopConfig", "PolicyLike",
     "TrialJob", "TrialLog", "TrialSpec", "VectorConfig", "build_trials", "clip_command", "label_trial",
     "parse_grid", "run_lockstep", "run_trial",
 ]

@@ -40,7 +40,6 @@ import numpy as np
 
 from movgrasp.errors import CheckpointError, ConfigError
 from movgrasp.rollout.grid import (
-    TASKS,
     GridConfig,
     TrialSpec,
     build_trials,
@@ -50,7 +49,7 @@ from movgrasp.rollout.grid import (
 from movgrasp.rollout.labels import LabelConfig, label_trial, returned_home
 from movgrasp.rollout.loop import LoopConfig, TrialLog
 from movgrasp.rollout.vector import TrialJob, VectorConfig, make_batches, run_batches
-from movgrasp.vocabulary import FAILURE_LABELS, TRIAL_COLUMNS, run_name
+from movgrasp.vocabulary import FAILURE_LABELS, TASKS, TAUGHT_LANES, TRIAL_COLUMNS, run_name
 
 VIDEO_FORMATS = ("gif", "mp4")
 #: ``eval.record``: recordings written beside the videos, of the same trials (``none``: videos only).
@@ -154,7 +153,7 @@ def eval_config_from_mapping(raw: Mapping[str, Any], key: str = "eval") -> EvalC
         raw.get("run_tasks", ["table1"]),
         raw.get("objects", ["red_cylinder"]),
         raw.get("seed_base", 100000),
-        raw.get("taught_lanes", ["A", "C", "E"]),
+        raw.get("taught_lanes", list(TAUGHT_LANES)),
     )
     change = raw.get("max_step_change", list(LoopConfig.max_step_change))
     if isinstance(change, (str, bytes)) or not hasattr(change, "__iter__"):

@@ -25,17 +25,8 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
 from movgrasp.errors import ConfigError
+from movgrasp.vocabulary import CONDITIONS, LANES, TASKS, TAUGHT_LANES
 
-#: Task names, in report order; their index is part of the trial seed (never reorder).
-TASKS: tuple[str, ...] = ("table1", "disturbance", "untaught-objects", "rolling-ball", "irregular")
-#: Belt conditions of Table I, in the paper's column order; index is part of the seed.
-CONDITIONS: tuple[str, ...] = (
-    "fixed-50", "fixed-68", "fixed-75", "fixed-88", "fixed-100", "step-50-100", "step-100-50", "random",
-)
-#: Lanes across the belt (Fig. 3(b)); index is part of the seed.
-LANES: tuple[str, ...] = ("A", "B", "C", "D", "E")
-#: Lanes taught by demonstration (paper section IV-B); the others are untaught.
-TAUGHT_LANES: tuple[str, ...] = ("A", "C", "E")
 #: Disturbance and motion events a trial can carry ("none": the object just rides the belt).
 EVENTS: tuple[str, ...] = ("none", "lane_push", "take_off_put_back", "roll")
 
@@ -58,7 +49,7 @@ def trial_seed(seed_base: int, task: str, condition: str, lane: str, object_inde
     """The seed of one trial: a mixed-radix integer, the same in every process and run.
 
     ``seed_base + trial + 1000 * (object + 20 * (lane + 10 * (condition + 10 * task)))``
-    with each name's index in :data:`TASKS`, :data:`CONDITIONS`, :data:`LANES` and the
+    with each name's index in :mod:`movgrasp.vocabulary`'s ``TASKS``, ``CONDITIONS``, ``LANES`` and the
     object's index in the configured object catalogue. Selecting a subset of the grid
     therefore never changes the seed of a trial that stays in it.
     """
@@ -238,6 +229,6 @@ def build_trials(grid: GridConfig) -> list[TrialSpec]:
 
 
 __all__ = [
-    "CONDITIONS", "EVENTS", "LANES", "TASKS", "TAUGHT_LANES", "GridConfig", "TaskSpec", "TrialSpec",
+    "EVENTS", "GridConfig", "TaskSpec", "TrialSpec",
     "build_trials", "condition_group", "parse_grid", "parse_task", "positions_of", "trial_seed",
 ]

@@ -179,12 +179,13 @@ def main(argv: list[str] | None = None) -> None:
     """``python -m movgrasp.teleop.ideal --trials 20``: print the ceiling table (markdown)."""
     import argparse
 
-    from movgrasp.world import CONDITIONS, LANE_NAMES, ConveyorGraspEnv
+    from movgrasp.vocabulary import CONDITIONS, LANES
+    from movgrasp.world import ConveyorGraspEnv
 
     parser = argparse.ArgumentParser(description=main.__doc__)
     parser.add_argument("--trials", type=int, default=20)
     parser.add_argument("--conditions", nargs="*", default=list(CONDITIONS))
-    parser.add_argument("--lanes", nargs="*", default=list(LANE_NAMES))
+    parser.add_argument("--lanes", nargs="*", default=list(LANES))
     args = parser.parse_args(argv)
     env = ConveyorGraspEnv()
     table = ceiling_table(env, args.conditions, args.lanes, args.trials)

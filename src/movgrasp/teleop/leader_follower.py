@@ -31,13 +31,14 @@ from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
 
-from movgrasp.data.episode import META_LANES, META_OBJECTS, Episode, write_episode
+from movgrasp.data.episode import META_OBJECTS, Episode, write_episode
 from movgrasp.errors import ConfigError, HardwareError
 from movgrasp.robot.dynamixel.bus import BusConfig, DynamixelBus
 from movgrasp.robot.dynamixel.calibration import JOINT_NAMES, CalibratedArm, Calibration
 from movgrasp.robot.dynamixel.follower import deferred_signals, sigterm_exits
 from movgrasp.robot.dynamixel.tables import TorqueEnable
 from movgrasp.robot.hardware_env import LoopTimer, move_to
+from movgrasp.vocabulary import LANES, TAUGHT_LANES
 
 log = logging.getLogger("movgrasp.hardware")
 
@@ -158,7 +159,7 @@ class RecordConfig:
     episode_steps: int = 140                # 14 s at 10 Hz, the sim logs' length (augment needs equal lengths)
     period_s: float = 0.1                   # control period (10 Hz)
     watchdog_s: float = 0.1                 # a command later than this after its observation is not sent
-    lanes: tuple[str, ...] = ("A", "C", "E")  # one episode per entry, in order (taught lanes, paper)
+    lanes: tuple[str, ...] = TAUGHT_LANES  # one episode per entry, in order (taught lanes, paper)
     condition: str = "fixed-50"             # belt condition the operator runs (paper: slowest, 50 rpm)
     conditions: tuple[str, ...] = ()        # one condition per entry of lanes; empty = condition for all
     object: str = "red_cylinder"
@@ -176,8 +177,8 @@ class RecordConfig:
         if not self.lanes:
             raise ConfigError("record.lanes is empty: list one lane per episode, e.g. [A, C, E]")
         # Checked here too, before any recording: write_episode refuses them in meta afterwards.
-        if any(lane not in META_LANES for lane in self.lanes):
-            raise ConfigError(f"record.lanes must each be one of {list(META_LANES)}, got {list(self.lanes)}")
+        if any(lane not in LANES for lane in self.lanes):
+            raise ConfigError(f"record.lanes must each be one of {list(LANES)}, got {list(self.lanes)}")
         if self.object not in META_OBJECTS:
             raise ConfigError(f"record.object must be one of {list(META_OBJECTS)}, got {self.object!r}")
         if self.conditions and len(self.conditions) != len(self.lanes):

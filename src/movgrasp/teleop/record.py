@@ -24,7 +24,8 @@ from movgrasp.data.episode import Episode, write_episode
 from movgrasp.errors import ConfigError, MovgraspError
 from movgrasp.io import atomic_dirs
 from movgrasp.teleop.operator import OperatorConfig, ScriptedOperator
-from movgrasp.world.config import LANE_NAMES, WorldConfig
+from movgrasp.vocabulary import LANES, TAUGHT_LANES
+from movgrasp.world.config import WorldConfig
 from movgrasp.world.env import ConveyorGraspEnv
 from movgrasp.world.objects import OBJECTS
 from movgrasp.world.profiles import BeltProfile
@@ -43,9 +44,9 @@ class TeachConfig:
     slow_dir: str = "data/raw/slow"
     manual_dir: str = "data/raw/manual"
     object: str = "red_cylinder"
-    slow_lanes: list[str] = field(default_factory=lambda: ["A", "C", "E"])
+    slow_lanes: list[str] = field(default_factory=lambda: list(TAUGHT_LANES))
     slow_rpm: float = 50.0
-    manual_lanes: list[str] = field(default_factory=lambda: ["A", "C", "E"])
+    manual_lanes: list[str] = field(default_factory=lambda: list(TAUGHT_LANES))
     manual_rpms: list[float] = field(default_factory=lambda: [50.0, 75.0, 100.0])
     manual_delays: list[int] = field(default_factory=lambda: [0, 10, 20])
     manual_limit: int | None = None  # keep only the first N manual demonstrations (small configs)
@@ -64,8 +65,8 @@ class TeachConfig:
             raise ConfigError(f"teach.source: {self.source!r} (allowed: {', '.join(TEACH_SOURCES)})")
         for key in ("slow_lanes", "manual_lanes"):
             lanes = getattr(self, key)
-            if not lanes or any(lane not in LANE_NAMES for lane in lanes):
-                raise ConfigError(f"teach.{key} must be a non-empty list of lanes from {list(LANE_NAMES)}, got {lanes!r}")
+            if not lanes or any(lane not in LANES for lane in lanes):
+                raise ConfigError(f"teach.{key} must be a non-empty list of lanes from {list(LANES)}, got {lanes!r}")
         if self.object not in OBJECTS:
             raise ConfigError(f"teach.object: unknown object {self.object!r}; allowed: {sorted(OBJECTS)}")
         for rpm in [self.slow_rpm, *self.manual_rpms]:

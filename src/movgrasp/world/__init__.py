@@ -11,10 +11,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import gymnasium as _gym  # noqa: E402
 
-from movgrasp.world.config import LANE_NAMES, TAUGHT_LANES, UNTAUGHT_LANES, WorldConfig  # noqa: E402
+from movgrasp.world.config import WorldConfig  # noqa: E402
 from movgrasp.world.env import ConveyorGraspEnv  # noqa: E402
 from movgrasp.world.objects import OBJECTS, ObjectSpec  # noqa: E402
-from movgrasp.world.profiles import CONDITIONS, BeltProfile  # noqa: E402
+from movgrasp.world.profiles import BeltProfile  # noqa: E402
 
 ENV_ID = "movgrasp/ConveyorGrasp-v0"
 if ENV_ID not in _gym.registry:
@@ -22,13 +22,9 @@ if ENV_ID not in _gym.registry:
 
 __all__ = [
     "BeltProfile",
-    "CONDITIONS",
     "ConveyorGraspEnv",
     "ENV_ID",
-    "LANE_NAMES",
     "OBJECTS",
     "ObjectSpec",
-    "TAUGHT_LANES",
-    "UNTAUGHT_LANES",
     "WorldConfig",
 ]

@@ -13,12 +13,10 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from movgrasp.errors import ConfigError
+from movgrasp.vocabulary import LANES
 
 #: Frame size of the scene's training camera (rows, columns); the paper's 64x128 images.
 SCENE_IMAGE_SIZE = (64, 128)
-LANE_NAMES = ("A", "B", "C", "D", "E")
-TAUGHT_LANES = ("A", "C", "E")
-UNTAUGHT_LANES = ("B", "D")
 
 
 def _default_lanes() -> dict[str, float]:
@@ -109,13 +107,13 @@ class WorldConfig:
                 f"world.substeps_per_update ({self.substeps_per_update}) must divide the "
                 f"{self.control_substeps} physics steps of one control step"
             )
-        if set(self.lanes) != set(LANE_NAMES):
-            raise ConfigError(f"world.lanes must name exactly the lanes {list(LANE_NAMES)}, got {sorted(self.lanes)}")
+        if set(self.lanes) != set(LANES):
+            raise ConfigError(f"world.lanes must name exactly the lanes {list(LANES)}, got {sorted(self.lanes)}")
         for name, y in self.lanes.items():
             if not isinstance(y, (int, float)) or not 0.09 <= y <= 0.245:
                 raise ConfigError(f"world.lanes.{name} must lie on the belt within reach (0.09-0.245 m), got {y!r}")
-        if self.default_lane not in LANE_NAMES:
-            raise ConfigError(f"world.default_lane must be one of {list(LANE_NAMES)}, got {self.default_lane!r}")
+        if self.default_lane not in LANES:
+            raise ConfigError(f"world.default_lane must be one of {list(LANES)}, got {self.default_lane!r}")
         for key in ("start_jitter_m", "release_jitter_s"):
             value = getattr(self, key)
             if not isinstance(value, (int, float)) or value < 0:

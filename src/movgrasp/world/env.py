@@ -58,7 +58,8 @@ import numpy as np  # noqa: E402
 
 from movgrasp.errors import ConfigError  # noqa: E402
 from movgrasp.robot.mujoco_robot import MujocoRobot  # noqa: E402
-from movgrasp.world.config import LANE_NAMES, WorldConfig  # noqa: E402
+from movgrasp.vocabulary import LANES  # noqa: E402
+from movgrasp.world.config import WorldConfig  # noqa: E402
 from movgrasp.world.objects import ObjectSpec, add_object, get_object, object_mass_scale  # noqa: E402
 from movgrasp.world.profiles import BeltProfile  # noqa: E402
 
@@ -153,8 +154,8 @@ class ConveyorGraspEnv(gym.Env):
         if unknown:
             raise ConfigError(f"reset options: unknown key(s) {unknown}; allowed: {list(OPTION_KEYS)}")
         lane = options.get("lane") or self.config.default_lane
-        if lane not in LANE_NAMES:
-            raise ConfigError(f"options.lane: unknown lane {lane!r}; allowed: {list(LANE_NAMES)}")
+        if lane not in LANES:
+            raise ConfigError(f"options.lane: unknown lane {lane!r}; allowed: {list(LANES)}")
         object_name = options.get("object") or self.config.default_object
         get_object(object_name)
         profile = self._parse_profile(options.get("profile"), seed)
@@ -203,8 +204,8 @@ class ConveyorGraspEnv(gym.Env):
             t = ev.get("time_s")
             if not isinstance(t, (int, float)) or t <= 0:
                 raise ConfigError(f"options.event.time_s must be a positive number (s), got {t!r}")
-        if ev["kind"] == "push" and ev.get("to_lane") not in LANE_NAMES:
-            raise ConfigError(f"options.event.to_lane: unknown lane {ev.get('to_lane')!r}; allowed: {list(LANE_NAMES)}")
+        if ev["kind"] == "push" and ev.get("to_lane") not in LANES:
+            raise ConfigError(f"options.event.to_lane: unknown lane {ev.get('to_lane')!r}; allowed: {list(LANES)}")
         if ev["kind"] == "relocate":
             x = ev.setdefault("x_m", self.config.object_start_x_m)
             if not isinstance(x, (int, float)) or not -0.55 <= x < self.config.reach_x_m:

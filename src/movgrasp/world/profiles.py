@@ -20,9 +20,8 @@ from typing import Any
 import numpy as np
 
 from movgrasp.errors import ConfigError
+from movgrasp.vocabulary import CONDITIONS
 
-#: The paper's Table I conditions.
-CONDITIONS = ("fixed-50", "fixed-68", "fixed-75", "fixed-88", "fixed-100", "step-50-100", "step-100-50", "random")
 KINDS = ("fixed", "step", "random", "piecewise")
 UNRESOLVED_S = 1e9  # placeholder change time of a step given relative to the arrival
 

@@ -1,0 +1,45 @@
+"""The yaml copies of the paper's names in conf/ equal their one definition, movgrasp.vocabulary.
+
+A config file must spell its defaults out (Hydra composes them into params.yaml), so these
+lists stay in yaml; this test keeps them equal to the Python names the code validates against.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from movgrasp.analysis.tables import ROBUSTNESS_TASKS
+from movgrasp.vocabulary import CONDITIONS, LANES, TASKS, TAUGHT_LANES
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+
+
+def _load(name: str) -> dict:
+    return yaml.safe_load((CONF / name).read_text(encoding="utf-8"))
+
+
+def test_eval_conf_names():
+    conf = _load("eval/default.yaml")
+    assert tuple(conf["taught_lanes"]) == TAUGHT_LANES
+    assert tuple(conf["run_tasks"]) == TASKS
+    assert set(conf["tasks"]) == set(TASKS)
+    assert tuple(conf["tasks"]["table1"]["conditions"]) == CONDITIONS
+    assert tuple(conf["tasks"]["table1"]["lanes"]) == LANES
+
+
+def test_report_conf_names():
+    conf = _load("report/default.yaml")
+    assert tuple(conf["taught_lanes"]) == TAUGHT_LANES
+    assert tuple(conf["lanes"]) == LANES
+    assert tuple(conf["tables"]["conditions"]) == CONDITIONS
+    assert tuple(conf["tables"]["robustness_tasks"]) == ROBUSTNESS_TASKS
+    assert tuple(conf["pca"]["lanes"]) == TAUGHT_LANES
+
+
+def test_world_teach_and_hardware_conf_lanes():
+    assert tuple(_load("world/default.yaml")["lanes"]) == LANES
+    teach = _load("teach/default.yaml")
+    assert tuple(teach["slow_lanes"]) == tuple(teach["manual_lanes"]) == TAUGHT_LANES
+    assert tuple(_load("robot/hardware.yaml")["record"]["lanes"]) == TAUGHT_LANES
