@@ -1,4 +1,4 @@
-"""The paper's names, defined once: the words that trials, configs and reports share.
+"""The paper's names and shared facts, defined once: what trials, configs, models and reports share.
 
 Every package imports these from here. This module imports nothing, so the data,
 robot and analysis packages can use the names without loading MuJoCo, Gymnasium or
@@ -7,6 +7,9 @@ torch (``movgrasp/world/__init__.py`` imports the first two).
 
 from __future__ import annotations
 
+#: Camera frame (rows, columns, RGB channels): the paper's 64x128 images (Sec. IV-A), read by the
+#: twin's camera, the hardware camera, the raw-log format and the models.
+IMAGE_SHAPE: tuple[int, int, int] = (64, 128, 3)
 #: Lanes across the belt (paper Fig. 3(b)), A nearest the robot; the index is part of the trial seed
 #: (:func:`movgrasp.rollout.grid.trial_seed`: never reorder).
 LANES: tuple[str, ...] = ("A", "B", "C", "D", "E")

@@ -11,7 +11,7 @@ from pathlib import Path
 import yaml
 
 from movgrasp.analysis.tables import ROBUSTNESS_TASKS
-from movgrasp.vocabulary import CONDITIONS, LANES, TASKS, TAUGHT_LANES
+from movgrasp.vocabulary import CONDITIONS, IMAGE_SHAPE, LANES, TASKS, TAUGHT_LANES
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 
@@ -43,3 +43,15 @@ def test_world_teach_and_hardware_conf_lanes():
     teach = _load("teach/default.yaml")
     assert tuple(teach["slow_lanes"]) == tuple(teach["manual_lanes"]) == TAUGHT_LANES
     assert tuple(_load("robot/hardware.yaml")["record"]["lanes"]) == TAUGHT_LANES
+
+
+def test_image_shape_in_conf():
+    world = _load("world/default.yaml")
+    assert (world["image_height"], world["image_width"]) == IMAGE_SHAPE[:2]
+    camera = _load("robot/hardware.yaml")["camera"]
+    assert (camera["height"], camera["width"]) == IMAGE_SHAPE[:2]
+    models = sorted((CONF / "models").glob("*.yaml"))
+    assert models
+    for path in models:
+        model = yaml.safe_load(path.read_text(encoding="utf-8"))
+        assert (model["image_height"], model["image_width"], model["image_channels"]) == IMAGE_SHAPE, path.name

@@ -30,9 +30,8 @@ import numpy as np
 
 from movgrasp.errors import DataFormatError
 from movgrasp.io import save_npz
-from movgrasp.vocabulary import LANES
+from movgrasp.vocabulary import IMAGE_SHAPE, LANES
 
-IMAGE_SHAPE = (64, 128, 3)
 JOINT_DIM = 5
 MIN_STEPS = 2
 #: Longest episode a reader accepts (10 min at 10 Hz); checked from the file header,

@@ -68,10 +68,11 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
-from movgrasp.data.episode import IMAGE_SHAPE, JOINT_DIM, Episode, list_episodes, read_episode, episode_image_shape, write_episode
+from movgrasp.data.episode import JOINT_DIM, Episode, list_episodes, read_episode, episode_image_shape, write_episode
 from movgrasp.errors import ConfigError, DataFormatError, MovgraspError
 from movgrasp.extras import INSTALL, MissingExtraError
 from movgrasp.io import atomic_dir, write_json
+from movgrasp.vocabulary import IMAGE_SHAPE
 
 #: Feature names of an exported dataset (LeRobot's conventions for one camera and a state).
 CAMERA_KEY = "observation.image"

@@ -38,6 +38,7 @@ from torch import nn
 
 from movgrasp.errors import ConfigError
 from movgrasp.models.encoders import EncoderConfig, build_encoder
+from movgrasp.vocabulary import IMAGE_SHAPE
 
 MODEL_KINDS = ("lstm", "gru", "ffn", "tdnn")
 MIXING_MODES = ("blend", "sample")
@@ -81,9 +82,9 @@ class ModelConfig:
     mlp_dims: list[int] = field(default_factory=lambda: [100])  # ffn/tdnn: hidden layers before `pre_output`
     negative_slope: float = 0.01  # LeakyReLU slope of the ffn/tdnn layers
     joint_dim: int = 5  # j1..j4 + gripper
-    image_height: int = 64
-    image_width: int = 128
-    image_channels: int = 3
+    image_height: int = IMAGE_SHAPE[0]
+    image_width: int = IMAGE_SHAPE[1]
+    image_channels: int = IMAGE_SHAPE[2]
     predict_image: bool = False  # also predict the next frame (EIPL-style image loss); off in the paper config
     image_scale: int = 4  # the predicted next frame is the real one average-pooled by this factor
     gripper: GripperConfig = field(default_factory=GripperConfig)  # how the run-time policy sends the gripper command

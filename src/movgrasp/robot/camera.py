@@ -23,6 +23,7 @@ from typing import Sequence
 import numpy as np
 
 from movgrasp.errors import ConfigError, HardwareError
+from movgrasp.vocabulary import IMAGE_SHAPE
 
 
 @dataclass
@@ -31,8 +32,8 @@ class CameraConfig:
 
     source: int | str = 0                  # device index, device path, video file or stream URL
     crop: Sequence[int] | None = None      # [top, left, height, width] in source pixels; null = centred
-    height: int = 64                       # training image size (paper: 64 x 128)
-    width: int = 128
+    height: int = IMAGE_SHAPE[0]           # training image size (paper: 64 x 128)
+    width: int = IMAGE_SHAPE[1]
     timeout_s: float = 2.0                 # longest wait for a frame before HardwareError
     warmup_frames: int = 5                 # frames dropped after opening (auto exposure settles)
     background: bool | None = None         # newest-frame reader thread; null = on for live sources

@@ -37,7 +37,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from movgrasp.errors import ConfigError, HardwareError
-from movgrasp.vocabulary import FAILURE_LABELS
+from movgrasp.vocabulary import FAILURE_LABELS, IMAGE_SHAPE
 
 log = logging.getLogger("movgrasp.hardware")
 
@@ -229,7 +229,7 @@ class HardwareGraspEnv(_EnvBase):
         self.operator = operator or KeyboardOperator()
         self.render_mode = "rgb_array"
         self.timer = LoopTimer(self.config.period_s, clock, sleep, name="hardware env")
-        image = robot.observation_features.get("image", {"shape": (64, 128, 3)})["shape"]
+        image = robot.observation_features.get("image", {"shape": IMAGE_SHAPE})["shape"]
         self.observation_space, self.action_space = _spaces(robot.joint_low, robot.joint_high, image)
         self._obs: dict[str, np.ndarray] | None = None
         self._step = 0

@@ -13,10 +13,8 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from movgrasp.errors import ConfigError
-from movgrasp.vocabulary import LANES
+from movgrasp.vocabulary import IMAGE_SHAPE, LANES
 
-#: Frame size of the scene's training camera (rows, columns); the paper's 64x128 images.
-SCENE_IMAGE_SIZE = (64, 128)
 
 
 def _default_lanes() -> dict[str, float]:
@@ -39,8 +37,8 @@ class WorldConfig:
     physics_dt_s: float = 0.002  # MuJoCo timestep (grasp stability needs <= 2 ms)
     substeps_per_update: int = 5  # physics steps between belt/event updates (10 ms)
     episode_steps: int = 140  # 14 s, the paper's episode length
-    image_height: int = 64  # must equal the scene camera's frame (64x128)
-    image_width: int = 128
+    image_height: int = IMAGE_SHAPE[0]  # must equal the scene camera's frame (IMAGE_SHAPE)
+    image_width: int = IMAGE_SHAPE[1]
     camera: str = "overhead"  # training camera name in scene.xml
     lanes: dict[str, float] = field(default_factory=_default_lanes)
     object_start_x_m: float = -0.30  # where the object is put on the belt (upstream, image left edge)
@@ -91,9 +89,9 @@ class WorldConfig:
             value = getattr(self, key)
             if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
                 raise ConfigError(f"world.{key} must be a positive integer, got {value!r}")
-        if (self.image_height, self.image_width) != SCENE_IMAGE_SIZE:
+        if (self.image_height, self.image_width) != IMAGE_SHAPE[:2]:
             raise ConfigError(
-                f"world.image_height/image_width must be {SCENE_IMAGE_SIZE[0]}x{SCENE_IMAGE_SIZE[1]} "
+                f"world.image_height/image_width must be {IMAGE_SHAPE[0]}x{IMAGE_SHAPE[1]} "
                 f"(the scene camera's frame), got {self.image_height}x{self.image_width}"
             )
         ratio = self.control_dt_s / self.physics_dt_s
