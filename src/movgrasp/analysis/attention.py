@@ -78,8 +78,10 @@ def _features(policy, images: np.ndarray) -> np.ndarray:
     """float [T, E]: the policy's image features f_t of uint8 frames [T, H, W, 3]."""
     import torch
 
+    from movgrasp.models.encoders import image_input
+
     with torch.inference_mode():
-        frames = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div(255.0)
+        frames = image_input(torch.from_numpy(np.ascontiguousarray(images)))
         return policy.model.encode(frames).numpy().astype(np.float64)
 
 

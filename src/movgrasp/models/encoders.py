@@ -78,6 +78,16 @@ class EncoderConfig:
         return 2 * self.num_keypoints if self.kind == "keypoint" else self.feature_dim
 
 
+def image_input(pixels: torch.Tensor) -> torch.Tensor:
+    """The encoders' input from camera frames: uint8 [F, H, W, C] -> float32 [F, C, H, W] in [0, 1].
+
+    The one place frames become floats (training batches, the run-time policy, the
+    pretraining autoencoder, the attention probes). ``pixels`` must be uint8: ``.float()``
+    then makes a new tensor, which the division by 255 overwrites in place.
+    """
+    return pixels.permute(0, 3, 1, 2).float().div_(255.0)
+
+
 def conv_output_size(size: int, kernel_size: int, stride: int) -> int:
     """Spatial size after a convolution with padding ``kernel_size // 2``."""
     padding = kernel_size // 2

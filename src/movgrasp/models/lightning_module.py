@@ -47,6 +47,7 @@ from movgrasp.models.checkpoint import (
     checkpoint_meta,
     load_checkpoint,
 )
+from movgrasp.models.encoders import image_input
 from movgrasp.models.policies import MIXING_MODES, ModelConfig, build_model, config_from_mapping
 from movgrasp.models.pretrain import PretrainConfig, pretrain_encoder
 
@@ -228,7 +229,7 @@ class _GatherBatch:
         if self._last is not None and self._last[0] == key:
             return dict(self._last[1])
         b = self.ds.batch(ids)
-        images = torch.from_numpy(np.ascontiguousarray(b.frames)).permute(0, 3, 1, 2).float().div_(255.0)
+        images = image_input(torch.from_numpy(np.ascontiguousarray(b.frames)))
         batch = {
             # float32 [U, C, H, W] in [0, 1], each distinct frame once (channels-last: see ConvStack)
             "images": images.contiguous(memory_format=torch.channels_last),

@@ -37,6 +37,7 @@ import torch
 
 from movgrasp.errors import ConfigError, DataFormatError
 from movgrasp.models.checkpoint import PolicyCheckpoint, load_checkpoint
+from movgrasp.models.encoders import image_input
 
 #: Frames per keypoint-encoder call: batches are cut into blocks of this many frames and
 #: the last block is padded with zero frames. Convolutions, the spatial softmax and the
@@ -208,7 +209,7 @@ class Policy:
         features = []
         for b in range(blocks):
             # New tensors, never views at an offset: every call sees the same shapes, strides and alignment.
-            frames = pixels[b * rows:(b + 1) * rows].permute(0, 3, 1, 2).float().div_(255.0)  # [rows, C, H, W]
+            frames = image_input(pixels[b * rows:(b + 1) * rows])  # [rows, C, H, W]
             encoded = self.model.encode(frames) if self._encode_in_blocks else torch.cat(
                 [self.model.encode(frames[r:r + 1].clone()) for r in range(rows)])
             features.append(encoded)

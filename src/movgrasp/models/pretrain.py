@@ -34,7 +34,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from movgrasp.errors import ConfigError
-from movgrasp.models.encoders import EncoderConfig, conv_output_size
+from movgrasp.models.encoders import EncoderConfig, conv_output_size, image_input
 
 
 @dataclass
@@ -136,7 +136,7 @@ def pretrain_encoder(
     with fork:
         torch.manual_seed(int(seed) + 7919)
         decoder = FrameDecoder(encoder.output_dim, encoder_cfg, image_height, image_width, frames.shape[-1])
-    images = torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float().div_(255.0)  # [F, 3, H, W]
+    images = image_input(torch.from_numpy(np.ascontiguousarray(frames)))  # [F, 3, H, W]
     weights = motion_weights(frames, cfg)
     stacked = torch.cat((images, weights), dim=1)  # shifted together, so the weights stay on their pixels
     optimizer = torch.optim.Adam([*encoder.parameters(), *decoder.parameters()], lr=cfg.lr)
