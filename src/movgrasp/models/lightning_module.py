@@ -329,23 +329,17 @@ class MotionLightningModule(pl.LightningModule):
         self.run_info = {"name": name, "method": method, "seed": int(seed)}
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.model = build_model(model_cfg)
-        lower, scale = normalizer.tensors()
-        self.register_buffer("joint_lower", lower, persistent=False)
-        self.register_buffer("joint_scale", scale, persistent=False)
         self._noise_bank: torch.Tensor | None = None  # [K, C, H, W] scaled image noise, made on first use
         self._noise_bank_rng: tuple[torch.Tensor, tuple[int, ...]] | None = None  # (generator state, frame shape)
 
     # -- data to model inputs
-    def _normalize(self, x: torch.Tensor) -> torch.Tensor:
-        return (x - self.joint_lower) * self.joint_scale + self.normalizer.low
-
     def _joint_inputs(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """Normalised a_t [B, T, J]: measured joints, or the previous command (a_0 = joints[0])."""
         if self.train_cfg.joint_input == "measured":
             joints = batch["joints"]
         else:
             joints = torch.cat((batch["joints"][:, :1], batch["commands"][:, :-1]), dim=1)
-        return self._normalize(joints)
+        return self.normalizer.normalize(joints)
 
     def losses(self, batch: dict[str, torch.Tensor], train: bool, free_running: bool = False) -> dict[str, torch.Tensor]:
         """Joint (and image) loss of a batch; ``train`` adds input noise and feedback mixing.
@@ -365,7 +359,7 @@ class MotionLightningModule(pl.LightningModule):
             joints = joints + cfg.joint_noise_std * torch.randn_like(joints)
         mixing = cfg.input_mixing if train else (0.0 if free_running else 1.0)
         out = self.model(features, joints, mixing=mixing, mixing_mode=cfg.input_mixing_mode)
-        target = self._normalize(batch["commands"])  # commands[t]: the command after observing step t
+        target = self.normalizer.normalize(batch["commands"])  # commands[t]: the command after observing step t
         mask = batch["mask"]
         step_weight = None
         if train and cfg.key_step_weight > 0:

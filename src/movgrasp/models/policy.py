@@ -57,8 +57,6 @@ class Policy:
         self.checkpoint = checkpoint
         self.device = torch.device(device)
         self.model = checkpoint.build_model().to(self.device)
-        self._lower, self._scale = checkpoint.normalizer.tensors(self.device)
-        self._low = float(checkpoint.normalizer.low)
         self.input_mixing = input_mixing
         # A keypoint encoder (convolutions, spatial softmax, expected coordinates) gives each
         # row of a fixed-shape block its own bits; the cnn encoder ends in a matrix product,
@@ -181,7 +179,7 @@ class Policy:
         Returns the next joint command, float32 [J] or [B, J], in real units.
         """
         image, joints, single = self._check(image, joints)
-        sensor = (torch.from_numpy(joints).to(self.device) - self._lower) * self._scale + self._low  # [B, J]
+        sensor = self.checkpoint.normalizer.normalize(torch.from_numpy(joints).to(self.device))  # [B, J]
         if self._previous is not None:
             if self.joint_input == "previous_command":
                 sensor = self._previous
@@ -189,7 +187,7 @@ class Policy:
                 sensor = self._mixing * sensor + (1.0 - self._mixing) * self._previous
         prediction, self._state = self._run_model(image, sensor)
         self._previous = prediction
-        command = ((prediction - self._low) / self._scale + self._lower).cpu().numpy().astype(np.float32)
+        command = self.checkpoint.normalizer.denormalize(prediction).cpu().numpy().astype(np.float32)
         command = self._send_gripper(command)
         return command[0] if single else command
 
