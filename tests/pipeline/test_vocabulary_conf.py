@@ -1,7 +1,8 @@
-"""The yaml copies of the paper's names in conf/ equal their one definition, movgrasp.vocabulary.
+"""The yaml copies in conf/ of the paper's names and shared facts equal their one Python definition
+(movgrasp.vocabulary; the speed-ratio grid in movgrasp.data.augmentation).
 
 A config file must spell its defaults out (Hydra composes them into params.yaml), so these
-lists stay in yaml; this test keeps them equal to the Python names the code validates against.
+values stay in yaml; this test keeps them equal to the definitions the code uses.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from pathlib import Path
 import yaml
 
 from movgrasp.analysis.tables import ROBUSTNESS_TASKS
+from movgrasp.data.augmentation import SPEED_RATIOS
 from movgrasp.vocabulary import CONDITIONS, IMAGE_SHAPE, LANES, TASKS, TAUGHT_LANES
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
@@ -55,3 +57,8 @@ def test_image_shape_in_conf():
     for path in models:
         model = yaml.safe_load(path.read_text(encoding="utf-8"))
         assert (model["image_height"], model["image_width"], model["image_channels"]) == IMAGE_SHAPE, path.name
+
+
+def test_speed_ratio_grid_in_conf():
+    assert tuple(_load("augment/default.yaml")["proposed"]["speed_ratios"]) == SPEED_RATIOS
+    assert tuple(_load("report/default.yaml")["pca"]["speed_ratios"]) == SPEED_RATIOS

@@ -14,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-from movgrasp.data.augmentation import augmentation_grid
+from movgrasp.data.augmentation import SPEED_RATIOS, augmentation_grid
 from movgrasp.errors import ConfigError
 from movgrasp.io import atomic_path
 
@@ -22,7 +22,7 @@ from movgrasp.io import atomic_path
 def plot_augmentation(
     signal: np.ndarray,
     path: str | Path,
-    speed_ratios: Sequence[float] = (1.0, 1.5, 2.0),
+    speed_ratios: Sequence[float] = SPEED_RATIOS,
     delay_steps: Sequence[int] = (0, 10, 20),
     fps: float = 10.0,
     length: int | None = None,

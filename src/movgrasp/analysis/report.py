@@ -41,6 +41,7 @@ from movgrasp.analysis.tables import (
     table1_markdown,
 )
 from movgrasp.analysis.trials import find_trials, has_collisions, read_trials_files
+from movgrasp.data.augmentation import SPEED_RATIOS
 from movgrasp.errors import ConfigError, DataFormatError, UpstreamMissingError
 from movgrasp.io import write_csv, write_json, write_text
 from movgrasp.vocabulary import CONDITIONS, LANES, TAUGHT_LANES, run_name
@@ -67,7 +68,7 @@ class PCAConfig:
 
     enabled: bool = True                  # false: skip the PCA, probes and their figures
     source: str = "slow"                  # teach set (folder of paths.raw) the patterns are made from
-    speed_ratios: list[float] = field(default_factory=lambda: [1.0, 1.5, 2.0])  # 50, 75, 100 rpm
+    speed_ratios: list[float] = field(default_factory=lambda: list(SPEED_RATIOS))  # 50, 75, 100 rpm
     delay_steps: int = 0                  # phase of every pattern
     lanes: list[str] = field(default_factory=lambda: list(TAUGHT_LANES))  # the taught lanes
     base_rpm: float = 50.0                # belt speed of the slow demonstrations (ratio 1)

@@ -235,6 +235,9 @@ class DatasetSpec:
     delay_steps: tuple[int, ...] = (0,)
 
 
+#: The paper's speed-ratio grid (IV-B): 50 rpm demonstrations made 1, 1.5 and 2 times faster (50, 75, 100 rpm).
+SPEED_RATIOS: tuple[float, ...] = (1.0, 1.5, 2.0)
+
 #: The datasets the stage builds, in this order (paper IV-B).
 DATASET_NAMES = ("proposed", "conventional", "test")
 
@@ -243,7 +246,7 @@ DATASET_NAMES = ("proposed", "conventional", "test")
 class AugmentConfig:
     """The ``augment`` config group (paper IV-B values are the defaults in ``conf/augment/default.yaml``)."""
 
-    proposed: DatasetSpec = DatasetSpec("slow", (1.0, 1.5, 2.0), (0, 10, 20))
+    proposed: DatasetSpec = DatasetSpec("slow", SPEED_RATIOS, (0, 10, 20))
     conventional: DatasetSpec = DatasetSpec("manual")
     test: DatasetSpec = DatasetSpec("slow", (1.25, 1.75), (5, 15))
     length: int | None = 140  # steps per sequence; null = longest source
