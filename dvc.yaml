@@ -31,11 +31,14 @@ stages:
       - src/movgrasp/robot/base.py
       - src/movgrasp/robot/mujoco_robot.py
       - src/movgrasp/robot/camera.py
+      - src/movgrasp/robot/hardware.py
       - src/movgrasp/robot/hardware_env.py
+      - src/movgrasp/robot/realtime.py
       - src/movgrasp/robot/dynamixel/__init__.py
       - src/movgrasp/robot/dynamixel/bus.py
       - src/movgrasp/robot/dynamixel/calibration.py
       - src/movgrasp/robot/dynamixel/follower.py
+      - src/movgrasp/robot/dynamixel/leader.py
       - src/movgrasp/robot/dynamixel/tables.py
       - src/movgrasp/data/__init__.py
       - src/movgrasp/data/episode.py
@@ -166,11 +169,14 @@ stages:
         - src/movgrasp/robot/base.py
         - src/movgrasp/robot/mujoco_robot.py
         - src/movgrasp/robot/camera.py
+        - src/movgrasp/robot/hardware.py
         - src/movgrasp/robot/hardware_env.py
+        - src/movgrasp/robot/realtime.py
         - src/movgrasp/robot/dynamixel/__init__.py
         - src/movgrasp/robot/dynamixel/bus.py
         - src/movgrasp/robot/dynamixel/calibration.py
         - src/movgrasp/robot/dynamixel/follower.py
+        - src/movgrasp/robot/dynamixel/leader.py
         - src/movgrasp/robot/dynamixel/tables.py
         - models/${key}/best.ckpt
         - models/${key}/last.ckpt

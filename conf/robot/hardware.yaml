@@ -1,5 +1,5 @@
 # Real OpenManipulator-X (five Dynamixel XM430-W350), a leader arm and a camera over the
-# belt. Select with `robot=hardware`; mirrors movgrasp.robot.hardware_env.HardwareConfig.
+# belt. Select with `robot=hardware`; mirrors movgrasp.robot.hardware.HardwareConfig.
 backend: hardware       # sim | hardware
 period_s: 0.1           # control period in s (10 Hz, paper); also the servos' profile time
 dry_run: false          # true: read servos and camera, never write to a servo (torque untouched)
@@ -18,7 +18,7 @@ follower:               # movgrasp.robot.dynamixel.follower.FollowerConfig (+ bu
   range_tolerance: [0.2, 0.2, 0.2, 0.2, 0.01]   # allowed distance outside the limits at connect
   write_servo_limits: true           # also store limits in Min/Max Position Limit (EEPROM)
 
-leader:                 # movgrasp.teleop.leader_follower.LeaderConfig; torque off, read only
+leader:                 # movgrasp.robot.dynamixel.leader.LeaderConfig; torque off, read only
   port: /dev/ttyUSB1
   baudrate: 1000000
   ids: [1, 2, 3, 4, 5]

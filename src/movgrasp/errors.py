@@ -35,11 +35,3 @@ class UpstreamMissingError(MovgraspError, FileNotFoundError):
         super().__init__(f"{path} not found: run the '{stage}' stage first (dvc repro {stage})")
         self.path = path
         self.stage = stage
-
-
-def require_file(path, stage: str) -> None:
-    """Raise :class:`UpstreamMissingError` when ``path`` (written by ``stage``) is absent."""
-    from pathlib import Path
-
-    if not Path(path).exists():
-        raise UpstreamMissingError(str(path), stage)

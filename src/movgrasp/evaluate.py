@@ -80,7 +80,7 @@ def evaluate_from_config(cfg: DictConfig, operator: Any = None) -> dict[str, Any
     hooks: dict[str, Any] = {}
     guard: Any = contextlib.nullcontext()
     if backend == "hardware":
-        from movgrasp.robot.dynamixel.follower import sigterm_exits
+        from movgrasp.robot.realtime import sigterm_exits
 
         eval_cfg, run, hooks = _hardware_backend(c["robot"], eval_cfg, run, operator)
         guard = sigterm_exits()  # SIGTERM unwinds like Ctrl-C: torque off, then exit 143
@@ -116,7 +116,7 @@ def _hardware_backend(robot: dict, eval_cfg: Any, run: Any, operator: Any) -> tu
     """``robot.backend=hardware``: the real arm's env and reset options, one trial at a time."""
     import dataclasses
 
-    from movgrasp.robot.hardware_env import HardwareEnvFactory, hardware_config_from_dict
+    from movgrasp.robot.hardware import HardwareEnvFactory, hardware_config_from_dict
     from movgrasp.rollout.evaluate import hardware_arm_facts, hardware_reset_options
     from movgrasp.rollout.vector import VectorConfig
 

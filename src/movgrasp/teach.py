@@ -53,7 +53,7 @@ def teach_from_config(cfg: DictConfig, keys=None) -> dict:
 def _teach_on_hardware(cfg: DictConfig, teach_cfg, keys) -> dict:
     """``teach.source=hardware``: leader-follower teaching with ``cfg.robot`` (``robot=hardware``)."""
     from movgrasp.errors import ConfigError
-    from movgrasp.robot.hardware_env import hardware_config_from_dict
+    from movgrasp.robot.hardware import hardware_config_from_dict
     from movgrasp.teleop.leader_follower import teach_on_hardware
 
     robot = OmegaConf.to_container(cfg.robot, resolve=True) if "robot" in cfg else {}

@@ -15,7 +15,8 @@ from movgrasp.robot.dynamixel import calibrate
 from movgrasp.robot.dynamixel.bus import BusConfig, DynamixelBus
 from movgrasp.robot.dynamixel.calibration import CalibrateConfig, calibrate_arm, load_calibration, save_calibration
 from movgrasp.robot.dynamixel.follower import FollowerConfig
-from movgrasp.robot.hardware_env import HardwareEnvConfig, hardware_config_from_dict
+from movgrasp.robot.hardware import hardware_config_from_dict
+from movgrasp.robot.hardware_env import HardwareEnvConfig
 from xm430_emulator import INST_SYNC_READ
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "robot"

@@ -9,7 +9,8 @@ from conftest import FOLLOWER_IDS, FakeClock, torque_is_off, wait_until
 from movgrasp.robot.camera import Camera, CameraConfig
 from movgrasp.robot.dynamixel.bus import BusConfig
 from movgrasp.robot.dynamixel.follower import DynamixelFollower, FollowerConfig
-from movgrasp.robot.hardware_env import CallbackOperator, HardwareEnvConfig, HardwareGraspEnv, LoopTimer
+from movgrasp.robot.hardware_env import CallbackOperator, HardwareEnvConfig, HardwareGraspEnv
+from movgrasp.robot.realtime import LoopTimer
 
 
 def make_env(emu, calibration, video, judge, watchdog_s=0.5, max_steps=6, clock=None):

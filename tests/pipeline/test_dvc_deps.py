@@ -68,9 +68,11 @@ def test_closure_follows_lazy_hardware_imports():
     """Function-level imports count: evaluate's and teach's hardware paths are in their closures."""
     evaluate = import_closure(f"{PACKAGE}.evaluate")
     teach = import_closure(f"{PACKAGE}.teach")
-    for path in ("robot/hardware_env.py", "robot/dynamixel/__init__.py", "robot/dynamixel/follower.py"):
+    for path in ("robot/hardware.py", "robot/hardware_env.py", "robot/realtime.py", "robot/dynamixel/__init__.py",
+                 "robot/dynamixel/follower.py"):
         assert Path(f"src/{PACKAGE}/{path}") in evaluate, path
-    assert Path(f"src/{PACKAGE}/teleop/leader_follower.py") in teach
+    for path in ("teleop/leader_follower.py", "robot/dynamixel/leader.py"):
+        assert Path(f"src/{PACKAGE}/{path}") in teach, path
 
 
 def test_checker_reports_a_missing_file():

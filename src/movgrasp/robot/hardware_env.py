@@ -31,62 +31,16 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Protocol
 
 import numpy as np
 
 from movgrasp.errors import ConfigError, HardwareError
+from movgrasp.robot.realtime import LoopTimer, move_to
 from movgrasp.vocabulary import FAILURE_LABELS, IMAGE_SHAPE
 
 log = logging.getLogger("movgrasp.hardware")
-
-
-class LoopTimer:
-    """Fixed-rate loop clock that reports overruns (LeRobot's record loop, 10 Hz here).
-
-    ``start()`` sets tick 0; ``wait()`` sleeps to the next tick and returns its time.
-    A step that ends after its tick is an overrun: it is counted, logged, and the next
-    tick is rescheduled one period from now (no burst of catch-up steps).
-    """
-
-    def __init__(self, period_s: float, clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep, name: str = "control loop") -> None:
-        if not period_s > 0:
-            raise ConfigError(f"period_s must be > 0, got {period_s}")
-        self.period_s = period_s
-        self.clock = clock
-        self.sleep = sleep
-        self.name = name
-        self.tick = 0.0
-        self.start_time = 0.0
-        self.overruns = 0
-        self.worst_s = 0.0
-        self.steps = 0
-
-    def start(self) -> float:
-        self.start_time = self.tick = self.clock()
-        self.steps = 0
-        return self.tick
-
-    def elapsed_in_step(self) -> float:
-        return self.clock() - self.tick
-
-    def wait(self) -> float:
-        self.steps += 1
-        deadline = self.tick + self.period_s
-        now = self.clock()
-        if now > deadline:
-            late = now - deadline
-            self.overruns += 1
-            self.worst_s = max(self.worst_s, late)
-            log.warning("%s: step %d overran its %.0f ms period by %.1f ms", self.name, self.steps,
-                        self.period_s * 1e3, late * 1e3)
-            self.tick = now
-        else:
-            self.sleep(deadline - now)
-            self.tick = deadline
-        return self.tick
 
 
 class TrialOperator(Protocol):
@@ -161,26 +115,6 @@ class HardwareEnvConfig:
             raise ConfigError(f"env.home must have 5 values (j1..j4 rad, gripper m), got {list(self.home)}")
         if not self.period_s > 0 or self.max_steps < 1 or not self.watchdog_s > 0:
             raise ConfigError("env.period_s and env.watchdog_s must be > 0 and env.max_steps >= 1")
-
-
-def move_to(robot, target, tolerance: float, timeout_s: float, timer: LoopTimer) -> np.ndarray:
-    """Drive ``robot`` to ``target`` through its rate-limited ``send``; returns the joints reached."""
-    target = np.asarray(target, dtype=np.float64)
-    sent_target = np.clip(target, robot.joint_low, robot.joint_high)
-    timer.start()
-    deadline = timer.clock() + timeout_s
-    while True:
-        joints = robot.read_joints()
-        if robot.dry_run or np.max(np.abs(joints - sent_target)) <= tolerance:
-            return joints
-        if timer.clock() > deadline:
-            worst = int(np.argmax(np.abs(joints - sent_target)))
-            raise HardwareError(
-                f"{robot.config.bus.name}: joint {robot.joint_names[worst]} did not reach {sent_target[worst]:+.3f} "
-                f"within {timeout_s:g} s (at {joints[worst]:+.3f}): check for an obstacle or a servo in error"
-            )
-        robot.send(target)
-        timer.wait()
 
 
 def _nominal_rpm(profile) -> float:
@@ -314,86 +248,3 @@ class HardwareGraspEnv(_EnvBase):
 
     def close(self) -> None:
         self.robot.disconnect()
-
-
-# ----------------------------------------------------------------------------- config
-@dataclass
-class HardwareConfig:
-    """All of conf/robot/hardware.yaml, as dataclasses."""
-
-    follower: Any = None   # FollowerConfig
-    leader: Any = None     # LeaderConfig
-    camera: Any = None     # CameraConfig
-    env: HardwareEnvConfig = field(default_factory=HardwareEnvConfig)
-    calibrate: Any = None  # CalibrateConfig
-    record: Any = None     # RecordConfig
-    backend: str = "hardware"
-
-
-def _section(cls, raw: dict | None, key: str, **extra):
-    raw = dict(raw or {})
-    raw.update(extra)
-    try:
-        return cls(**raw)
-    except TypeError as exc:
-        raise ConfigError(f"robot.{key}: {exc} (see conf/robot/hardware.yaml for the allowed keys)") from None
-
-
-def hardware_config_from_dict(raw: dict) -> HardwareConfig:
-    """Build :class:`HardwareConfig` from the ``robot`` mapping (plain dict, e.g. from OmegaConf)."""
-    from movgrasp.robot.camera import CameraConfig
-    from movgrasp.robot.dynamixel.bus import BusConfig
-    from movgrasp.robot.dynamixel.calibration import CalibrateConfig
-    from movgrasp.robot.dynamixel.follower import FollowerConfig
-    from movgrasp.teleop.leader_follower import LeaderConfig, RecordConfig
-
-    if raw.get("backend", "hardware") != "hardware":
-        raise ConfigError(f"robot.backend is {raw.get('backend')!r}; this builder reads the 'hardware' backend")
-    period = float(raw.get("period_s", 0.1))
-    dry_run = bool(raw.get("dry_run", False))
-
-    def bus(key: str) -> BusConfig:
-        section = dict(raw.get(key) or {})
-        fields = {k: section.pop(k) for k in ("port", "baudrate", "ids", "model_number", "retries") if k in section}
-        return _section(BusConfig, fields, f"{key}", name=f"robot.{key}"), section
-
-    fbus, fsec = bus("follower")
-    lbus, lsec = bus("leader")
-    return HardwareConfig(
-        follower=_section(FollowerConfig, fsec, "follower", bus=fbus, period_s=period, dry_run=dry_run),
-        leader=_section(LeaderConfig, lsec, "leader", bus=lbus, dry_run=dry_run),
-        camera=_section(CameraConfig, raw.get("camera"), "camera"),
-        env=_section(HardwareEnvConfig, raw.get("env"), "env", period_s=period),
-        calibrate=_section(CalibrateConfig, raw.get("calibrate"), "calibrate"),
-        record=_section(RecordConfig, raw.get("record"), "record", period_s=period),
-    )
-
-
-def make_hardware_env(config: HardwareConfig, operator: TrialOperator | None = None) -> HardwareGraspEnv:
-    """One env over the follower + camera of ``config``, for ``env.max_steps``-step trials."""
-    return HardwareEnvFactory(config, operator)(config.env.max_steps)
-
-
-class HardwareEnvFactory:
-    """The ``env_factory`` of ``evaluate`` with ``robot.backend=hardware``.
-
-    Every env it makes (one per episode length, ``factory(episode_steps)``) drives the
-    same follower and camera, built once from ``config``: one serial port, one device.
-    Each runs ``episode_steps`` steps per trial (the trial grid's length, in place of
-    ``env.max_steps``) and asks ``operator`` (default: the terminal) to set up and judge
-    each trial. It is not picklable: evaluation on hardware runs in this process.
-    """
-
-    def __init__(self, config: HardwareConfig, operator: TrialOperator | None = None, robot=None) -> None:
-        from movgrasp.robot.camera import Camera
-        from movgrasp.robot.dynamixel.follower import DynamixelFollower
-
-        self.config = config
-        self.operator = operator if operator is not None else KeyboardOperator()
-        self.robot = robot if robot is not None else DynamixelFollower(config.follower, camera=Camera(config.camera))
-
-    def __call__(self, episode_steps: int) -> HardwareGraspEnv:
-        import dataclasses
-
-        env_cfg = dataclasses.replace(self.config.env, max_steps=int(episode_steps))
-        return HardwareGraspEnv(self.robot, env_cfg, self.operator)

@@ -1,6 +1,7 @@
 """Leader-follower teaching on hardware (paper Sec. IV-A: bilateral-free teleoperation).
 
-The operator moves the *leader* arm by hand (torque off, read only); the *follower*
+The operator moves the *leader* arm by hand (torque off, read only;
+:class:`movgrasp.robot.dynamixel.leader.DynamixelLeader`); the *follower*
 (torque on) is commanded to the leader's joints at 10 Hz. Each step, in the raw-log
 order: read the camera frame and the follower's joints (observation t), read the
 leader, send the clipped command t to the follower, sleep to the next tick. The loop
@@ -25,19 +26,17 @@ import queue
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
 
 from movgrasp.data.episode import META_OBJECTS, Episode, write_episode
-from movgrasp.errors import ConfigError, HardwareError
-from movgrasp.robot.dynamixel.bus import BusConfig, DynamixelBus
-from movgrasp.robot.dynamixel.calibration import JOINT_NAMES, CalibratedArm, Calibration
-from movgrasp.robot.dynamixel.follower import deferred_signals, sigterm_exits
-from movgrasp.robot.dynamixel.tables import TorqueEnable
-from movgrasp.robot.hardware_env import LoopTimer, move_to
+from movgrasp.errors import ConfigError
+from movgrasp.robot.dynamixel.calibration import JOINT_NAMES
+from movgrasp.robot.dynamixel.leader import DynamixelLeader
+from movgrasp.robot.realtime import LoopTimer, deferred_signals, move_to, sigterm_exits
 from movgrasp.vocabulary import LANES, TAUGHT_LANES
 
 log = logging.getLogger("movgrasp.hardware")
@@ -50,63 +49,6 @@ def _version() -> str:
         return version("movgrasp")
     except Exception:
         return "unknown"
-
-
-# ----------------------------------------------------------------------------- leader
-@dataclass
-class LeaderConfig:
-    """The leader arm (conf/robot/hardware.yaml: ``leader``)."""
-
-    bus: BusConfig = field(default_factory=lambda: BusConfig(port="/dev/ttyUSB1", ids=(1, 2, 3, 4, 5), name="leader"))
-    calibration: str = "calibration/leader.json"
-    dry_run: bool = False   # never write, not even torque off (the leader must already be limp)
-
-    def __post_init__(self) -> None:
-        if isinstance(self.bus, dict):
-            self.bus = BusConfig(**self.bus)
-        if len(self.bus.ids) != len(JOINT_NAMES):
-            raise ConfigError(f"{self.bus.name}.ids must list {len(JOINT_NAMES)} servos, got {list(self.bus.ids)}")
-
-
-class DynamixelLeader(CalibratedArm):
-    """The hand-moved arm: torque off, one Sync Read per step, joints in the twin's units."""
-
-    joint_names = JOINT_NAMES
-
-    def __init__(self, config: LeaderConfig, bus: DynamixelBus | None = None) -> None:
-        self.config = config
-        self.bus = bus if bus is not None else DynamixelBus(config.bus)
-        self._calibration: Calibration | None = None
-
-
-    @property
-    def is_connected(self) -> bool:
-        return self.bus.is_connected
-
-    def connect(self) -> None:
-        calibration = self.calibration
-        self.bus.connect()
-        try:
-            if self.config.dry_run:
-                on = [i for i in self.bus.ids if self.bus.read("torque_enable", i) != TorqueEnable.OFF]
-                if on:
-                    raise HardwareError(
-                        f"{self.config.bus.name} bus {self.config.bus.port}: torque is on for servo IDs {on} and "
-                        "dry-run never writes: power-cycle the leader arm so it can be moved by hand"
-                    )
-            else:
-                self.bus.write_all("torque_enable", [int(TorqueEnable.OFF)] * len(self.bus.ids))
-            calibration.to_units(self.bus.sync_read("present_position"))
-        except BaseException:
-            self.bus.close()
-            raise
-
-    def read(self) -> np.ndarray:
-        """Leader joints, float32 [5]."""
-        return self.calibration.to_units(self.bus.sync_read("present_position"))
-
-    def disconnect(self) -> None:
-        self.bus.close()
 
 
 # ----------------------------------------------------------------------------- keys
@@ -298,7 +240,7 @@ def teach_on_hardware(teach_cfg, hardware, keys: KeyInput | None = None, root: s
     """The ``teach`` stage with ``teach.source=hardware``: the twin's two sets, taught on the arm.
 
     ``teach_cfg`` is a :class:`movgrasp.teleop.record.TeachConfig`, ``hardware`` a
-    :class:`movgrasp.robot.hardware_env.HardwareConfig` (``robot=hardware``). The sets
+    :class:`movgrasp.robot.hardware.HardwareConfig` (``robot=hardware``). The sets
     follow the twin's plan (:func:`movgrasp.teleop.record.demo_plan`): ``slow`` is one
     episode per ``teach.slow_lanes`` entry at ``teach.slow_rpm``, ``manual`` one per
     planned manual demonstration (its lane and belt speed; the release timing is the

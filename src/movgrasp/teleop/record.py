@@ -239,19 +239,3 @@ def teach(
     finally:
         env.close()
     return written
-
-
-def operator_success(env, op_cfg: OperatorConfig, *, rpms: Iterable[float], lanes: Iterable[str], trials: int,
-                     seed: int = 0, object_name: str = "red_cylinder") -> dict[tuple[float, str], float]:
-    """The operator's own success rate per (rpm, lane), first attempts only."""
-    operator = ScriptedOperator.for_env(env, op_cfg)
-    out = {}
-    for rpm in rpms:
-        for lane in lanes:
-            ok = 0
-            for k in range(trials):
-                _, outcome = run_episode(env, operator, lane=lane, profile=BeltProfile.fixed(rpm),
-                                         object_name=object_name, delay_steps=0, seed=seed + k)
-                ok += outcome["success"]
-            out[(float(rpm), lane)] = ok / trials
-    return out

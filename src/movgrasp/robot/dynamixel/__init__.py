@@ -2,8 +2,9 @@
 
 Modules: ``tables`` (control table as data), ``bus`` (sync read/write on
 ``dynamixel_sdk``), ``calibration`` (ticks <-> rad/m, JSON files), ``calibrate`` (the
-command), ``follower`` (the ``Robot``). Names are imported lazily, so importing
-this package does not need ``dynamixel_sdk`` or a serial port.
+command), ``follower`` (the ``Robot``), ``leader`` (the hand-moved arm of teaching).
+Names are imported lazily, so importing this package does not need ``dynamixel_sdk``
+or a serial port.
 """
 
 from __future__ import annotations
@@ -21,11 +22,13 @@ _EXPORTS = {
     "calibrate_arm": "calibration",
     "FollowerConfig": "follower",
     "DynamixelFollower": "follower",
+    "LeaderConfig": "leader",
+    "DynamixelLeader": "leader",
     "OperatingMode": "tables",
     "XM430_W350": "tables",
 }
 
-__all__ = sorted(_EXPORTS) + ["make_follower"]
+__all__ = sorted(_EXPORTS)
 
 
 def __getattr__(name: str):
@@ -34,9 +37,3 @@ def __getattr__(name: str):
         return getattr(module, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
-
-def make_follower(config, camera=None):
-    """A :class:`~movgrasp.robot.dynamixel.follower.DynamixelFollower` from its config."""
-    from movgrasp.robot.dynamixel.follower import DynamixelFollower
-
-    return DynamixelFollower(config, camera=camera)

@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None, input_fn=input, print_fn=print) -> int:
     try:
         from movgrasp.robot.dynamixel.bus import DynamixelBus
         from movgrasp.robot.dynamixel.calibration import calibrate_arm, save_calibration
-        from movgrasp.robot.hardware_env import hardware_config_from_dict
+        from movgrasp.robot.hardware import hardware_config_from_dict
 
         raw = load_robot_yaml(args.config)
         if args.port:

@@ -19,8 +19,9 @@ Safety, in the order it acts:
 * Torque is switched off by :meth:`disconnect`, on any bus or camera error inside
   ``observe``/``send``, when the interpreter exits (``atexit``), and -- through the
   ``with`` block or the caller's ``finally`` -- on exceptions, Ctrl-C and (inside
-  :func:`sigterm_exits`) SIGTERM. While torque is being switched off a second Ctrl-C
-  or a SIGTERM is deferred.
+  :func:`movgrasp.robot.realtime.sigterm_exits`) SIGTERM. While torque is being
+  switched off a second Ctrl-C or a SIGTERM is deferred
+  (:func:`movgrasp.robot.realtime.deferred_signals`).
 * ``dry_run``: connect, read and clip as usual, but never write a byte to the servos
   (torque stays as it is; ``send`` returns what it would have sent).
 """
@@ -28,9 +29,6 @@ Safety, in the order it acts:
 from __future__ import annotations
 
 import atexit
-import contextlib
-import signal
-import threading
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -47,6 +45,7 @@ from movgrasp.robot.dynamixel.tables import (
     TorqueEnable,
     describe_hardware_error,
 )
+from movgrasp.robot.realtime import deferred_signals
 
 
 @dataclass
@@ -98,49 +97,6 @@ class FollowerConfig:
     @property
     def profile_ms(self) -> int:
         return int(round(self.period_s * 1000))
-
-
-#: Signals held back while torque is being switched off.
-DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-
-@contextlib.contextmanager
-def deferred_signals():
-    """Hold back Ctrl-C and SIGTERM while the body runs (main thread only), then deliver them."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    pending: list[int] = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: pending.append(signum)) for sig in DEFERRED_SIGNALS}
-    try:
-        yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
-        for sig in dict.fromkeys(pending):
-            signal.raise_signal(sig)
-
-
-@contextlib.contextmanager
-def sigterm_exits():
-    """While the body runs (main thread only), SIGTERM raises ``SystemExit(143)``.
-
-    By default SIGTERM ends the process at once, skipping ``finally`` blocks and
-    ``atexit``; raised as an exception it unwinds like Ctrl-C does, so the callers'
-    ``finally`` blocks switch torque off before the process exits with status 143.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def stop(signum, frame):
-        raise SystemExit(128 + signum)
-
-    previous = signal.signal(signal.SIGTERM, stop)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 class DynamixelFollower(CalibratedArm, Robot):

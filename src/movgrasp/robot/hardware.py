@@ -1,0 +1,95 @@
+"""The hardware backend in one place: its config and the env factory built from it.
+
+:class:`HardwareConfig` is all of conf/robot/hardware.yaml, as dataclasses;
+:func:`hardware_config_from_dict` builds it from the ``robot`` mapping. Each section is
+its own module's config (``follower``, ``leader``, ``camera``, ``env``, ``calibrate``,
+``record``), imported only when the builder runs. :class:`HardwareEnvFactory` is
+``evaluate``'s ``env_factory`` on the real arm. Importing this module needs neither
+``dynamixel_sdk`` nor a serial port.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from movgrasp.errors import ConfigError
+from movgrasp.robot.hardware_env import HardwareEnvConfig, HardwareGraspEnv, KeyboardOperator, TrialOperator
+
+
+@dataclass
+class HardwareConfig:
+    """All of conf/robot/hardware.yaml, as dataclasses."""
+
+    follower: Any = None   # FollowerConfig
+    leader: Any = None     # LeaderConfig
+    camera: Any = None     # CameraConfig
+    env: HardwareEnvConfig = field(default_factory=HardwareEnvConfig)
+    calibrate: Any = None  # CalibrateConfig
+    record: Any = None     # RecordConfig
+    backend: str = "hardware"
+
+
+def _section(cls, raw: dict | None, key: str, **extra):
+    raw = dict(raw or {})
+    raw.update(extra)
+    try:
+        return cls(**raw)
+    except TypeError as exc:
+        raise ConfigError(f"robot.{key}: {exc} (see conf/robot/hardware.yaml for the allowed keys)") from None
+
+
+def hardware_config_from_dict(raw: dict) -> HardwareConfig:
+    """Build :class:`HardwareConfig` from the ``robot`` mapping (plain dict, e.g. from OmegaConf)."""
+    from movgrasp.robot.camera import CameraConfig
+    from movgrasp.robot.dynamixel.bus import BusConfig
+    from movgrasp.robot.dynamixel.calibration import CalibrateConfig
+    from movgrasp.robot.dynamixel.follower import FollowerConfig
+    from movgrasp.robot.dynamixel.leader import LeaderConfig
+    from movgrasp.teleop.leader_follower import RecordConfig
+
+    if raw.get("backend", "hardware") != "hardware":
+        raise ConfigError(f"robot.backend is {raw.get('backend')!r}; this builder reads the 'hardware' backend")
+    period = float(raw.get("period_s", 0.1))
+    dry_run = bool(raw.get("dry_run", False))
+
+    def bus(key: str) -> BusConfig:
+        section = dict(raw.get(key) or {})
+        fields = {k: section.pop(k) for k in ("port", "baudrate", "ids", "model_number", "retries") if k in section}
+        return _section(BusConfig, fields, f"{key}", name=f"robot.{key}"), section
+
+    fbus, fsec = bus("follower")
+    lbus, lsec = bus("leader")
+    return HardwareConfig(
+        follower=_section(FollowerConfig, fsec, "follower", bus=fbus, period_s=period, dry_run=dry_run),
+        leader=_section(LeaderConfig, lsec, "leader", bus=lbus, dry_run=dry_run),
+        camera=_section(CameraConfig, raw.get("camera"), "camera"),
+        env=_section(HardwareEnvConfig, raw.get("env"), "env", period_s=period),
+        calibrate=_section(CalibrateConfig, raw.get("calibrate"), "calibrate"),
+        record=_section(RecordConfig, raw.get("record"), "record", period_s=period),
+    )
+
+
+class HardwareEnvFactory:
+    """The ``env_factory`` of ``evaluate`` with ``robot.backend=hardware``.
+
+    Every env it makes (one per episode length, ``factory(episode_steps)``) drives the
+    same follower and camera, built once from ``config``: one serial port, one device.
+    Each runs ``episode_steps`` steps per trial (the trial grid's length, in place of
+    ``env.max_steps``) and asks ``operator`` (default: the terminal) to set up and judge
+    each trial. It is not picklable: evaluation on hardware runs in this process.
+    """
+
+    def __init__(self, config: HardwareConfig, operator: TrialOperator | None = None, robot=None) -> None:
+        from movgrasp.robot.camera import Camera
+        from movgrasp.robot.dynamixel.follower import DynamixelFollower
+
+        self.config = config
+        self.operator = operator if operator is not None else KeyboardOperator()
+        self.robot = robot if robot is not None else DynamixelFollower(config.follower, camera=Camera(config.camera))
+
+    def __call__(self, episode_steps: int) -> HardwareGraspEnv:
+        import dataclasses
+
+        env_cfg = dataclasses.replace(self.config.env, max_steps=int(episode_steps))
+        return HardwareGraspEnv(self.robot, env_cfg, self.operator)
