@@ -25,11 +25,14 @@ $(STAMP): requirements.lock requirements-extras.lock pyproject.toml
 params: setup
 	$(BIN)/python -m movgrasp.compose
 
+# Test files spread over one worker per core (a file's tests stay on one worker, so its
+# module fixtures are built once); the slowest tests are listed at the end.
+TEST_WORKERS ?= auto
 test: setup
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=25
 
 test-fast: setup
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not slow"
 
 ## The whole DVC pipeline on the small config, in a scratch copy of the repository.
 smoke: setup
