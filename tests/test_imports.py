@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from movgrasp.imports import cycles, draw_packages, group, module_edges, modules, package_edges
+import ast
+
+from movgrasp.imports import STAGES, cycles, draw_packages, group, module_edges, module_file, modules, package_edges
 
 
 def test_cycles_finds_each_strongly_connected_component_once():
@@ -29,3 +31,21 @@ def test_groups_and_the_picture(tmp_path):
     assert "data" in graph["models"]
     draw_packages(tmp_path / "graph.png")
     assert (tmp_path / "graph.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_package_has_no_module_import_cycle():
+    assert cycles(module_edges()) == []
+
+
+def test_only_the_stage_modules_import_hydra():
+    def imports_hydra(module: str) -> bool:
+        for node in ast.walk(ast.parse(module_file(module).read_text(encoding="utf-8"))):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            if any(n == "hydra" or n.startswith("hydra.") for n in names):
+                return True
+        return False
+
+    allowed = {f"movgrasp.{name}" for name in (*STAGES, "stage", "compose")}
+    found = {m for m in modules() if imports_hydra(m)}
+    assert found and found <= allowed, sorted(found - allowed)

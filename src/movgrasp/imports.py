@@ -302,7 +302,7 @@ def draw_packages(path: Path) -> None:
     ax.set_ylim(-0.6, max(rows) + 0.6)
     ax.axis("off")
     ax.set_title(f"{PACKAGE}: imports between packages (arrow: imports; width: module imports; "
-                 "red: a cycle)", fontsize=9)
+                 "red: packages on a cycle between packages)", fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=130)
