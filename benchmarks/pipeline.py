@@ -105,9 +105,8 @@ def bench_train_epoch(train_path: Path, val_path: Path, model_cfg: ModelConfig, 
     import pytorch_lightning as pl
     import torch
 
-    from movgrasp.models.lightning_module import (
-        MotionLightningModule, SequenceDataModule, fit_normalizer, read_training_dataset,
-    )
+    from movgrasp.models.datamodule import SequenceDataModule, fit_normalizer, read_training_dataset
+    from movgrasp.models.lightning_module import MotionLightningModule
 
     torch.set_flush_denormal(True)
     train_ds = read_training_dataset(train_path, model_cfg, "models.lstm")

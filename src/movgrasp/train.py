@@ -38,8 +38,9 @@ def _name(value: Any, key: str) -> str:
 def train_from_config(cfg: DictConfig) -> dict[str, Any]:
     """Parse the composed config into dataclasses and call :func:`train_model`."""
     from movgrasp.errors import ConfigError
-    from movgrasp.models.lightning_module import train_config_from_mapping, train_model, trainer_config_from_mapping
-    from movgrasp.models.policies import model_config_from_mapping
+    from movgrasp.models.lightning_module import train_config_from_mapping, trainer_config_from_mapping
+    from movgrasp.models.training import train_model
+    from movgrasp.models.networks import model_config_from_mapping
     from movgrasp.vocabulary import run_name
 
     for logger in ("pytorch_lightning", "lightning_fabric", "lightning"):

@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from movgrasp.models import Policy, load_checkpoint
-from movgrasp.models.lightning_module import TrainConfig, TrainerConfig, train_model
+from movgrasp.models.lightning_module import TrainConfig, TrainerConfig
+from movgrasp.models.training import train_model
 
 from tiny_data import tiny_model_config
 

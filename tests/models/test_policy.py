@@ -14,7 +14,7 @@ import torch
 from movgrasp.errors import CheckpointError, DataFormatError
 from movgrasp.models import JointNormalizer, Policy, build_model, save_checkpoint
 from movgrasp.models.checkpoint import checkpoint_meta
-from movgrasp.models.policies import MODEL_KINDS
+from movgrasp.models.networks import MODEL_KINDS
 
 from tiny_data import make_dataset, tiny_model_config
 

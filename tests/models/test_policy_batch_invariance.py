@@ -15,7 +15,7 @@ import torch
 
 from movgrasp.models import EncoderConfig, JointNormalizer, ModelConfig, Policy, build_model, save_checkpoint
 from movgrasp.models.checkpoint import checkpoint_meta
-from movgrasp.models.policies import MODEL_KINDS
+from movgrasp.models.networks import MODEL_KINDS
 
 from tiny_data import tiny_model_config
 

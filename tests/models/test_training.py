@@ -14,7 +14,8 @@ import torch
 from movgrasp.data.dataset import save_dataset
 from movgrasp.errors import CheckpointError, ConfigError, DataFormatError, UpstreamMissingError
 from movgrasp.models import Policy, load_checkpoint
-from movgrasp.models.lightning_module import TrainConfig, TrainerConfig, TrainingDivergedError, train_model
+from movgrasp.models.lightning_module import TrainConfig, TrainerConfig, TrainingDivergedError
+from movgrasp.models.training import train_model
 
 from tiny_data import make_dataset, tiny_model_config
 

@@ -14,8 +14,9 @@ from movgrasp.errors import ConfigError
 from movgrasp.models import JointNormalizer, Policy, build_model, save_checkpoint
 from movgrasp.models.checkpoint import checkpoint_meta
 from movgrasp.models.encoders import build_encoder
-from movgrasp.models.lightning_module import TrainConfig, TrainerConfig, train_model, train_config_from_mapping
-from movgrasp.models.policies import GripperConfig, model_config_from_mapping
+from movgrasp.models.lightning_module import TrainConfig, TrainerConfig, train_config_from_mapping
+from movgrasp.models.training import train_model
+from movgrasp.models.networks import GripperConfig, model_config_from_mapping
 from movgrasp.models.pretrain import FrameDecoder, PretrainConfig, motion_weights, pretrain_encoder
 
 from tiny_data import make_dataset, tiny_model_config
@@ -169,7 +170,7 @@ def test_gripper_config_round_trip_and_errors():
 
 
 def test_key_steps_are_the_worst_extrapolated_steps():
-    from movgrasp.models.lightning_module import key_step_weights
+    from movgrasp.models.batches import key_step_weights
 
     # One joint: at rest, then a constant-speed ramp from step 5, stopping at step 12.
     c = torch.zeros(1, 16, 1)

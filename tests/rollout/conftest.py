@@ -57,7 +57,8 @@ def tiny_checkpoint(tmp_path_factory, world):
 
     from movgrasp.data.dataset import SequenceDataset, save_dataset
     from movgrasp.models import EncoderConfig, ModelConfig
-    from movgrasp.models.lightning_module import TrainConfig, TrainerConfig, train_model
+    from movgrasp.models.lightning_module import TrainConfig, TrainerConfig
+    from movgrasp.models.training import train_model
 
     root = tmp_path_factory.mktemp("tiny_policy")
     env = make_sim_env(world, 140)

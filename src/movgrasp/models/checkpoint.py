@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from movgrasp.errors import CheckpointError, ConfigError
-from movgrasp.models.policies import MODEL_KINDS, ModelConfig, MotionModel, build_model, model_config_from_mapping
+from movgrasp.models.networks import MODEL_KINDS, ModelConfig, MotionModel, build_model, model_config_from_mapping
 
 FORMAT_VERSION = 1
 META_KEY = "movgrasp"

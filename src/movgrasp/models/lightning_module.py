@@ -1,4 +1,4 @@
-"""Training: LightningModule, LightningDataModule and :func:`train_model` (paper section III-B).
+"""Training configs and the LightningModule (paper section III-B).
 
 The model is trained to predict the next joint command from the current observation:
 given (i_t, a_t) it predicts commands[t], the command sent after observing step t
@@ -11,35 +11,25 @@ back the model's own prediction (EIPL's ``input_param``), and which joint signal
 model reads as a_t (measured joints, or the previous command: servo lag does not
 compress when a demonstration is down-sampled, the command does).
 
-Speed: every unique source frame of a batch is encoded once per optimisation step and
-its features are gathered for all sequences that show it (augmentation only
-re-indexes frames); denormal floats are flushed (spatial softmax produces them and
-makes CPU training several times slower).
+The data module is :mod:`movgrasp.models.datamodule`, the checkpoint callbacks
+:mod:`movgrasp.models.callbacks`, and :func:`~movgrasp.models.training.train_model`
+the entry point.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
-import os
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytorch_lightning as pl
 import torch
 import torch.nn.functional as F
-from pytorch_lightning.callbacks import ModelCheckpoint
-from pytorch_lightning.loggers import CSVLogger
-from pytorch_lightning.plugins.io import TorchCheckpointIO
-from pytorch_lightning.utilities.exceptions import SIGTERMException
-from torch.utils.data import DataLoader, Dataset
 
-from movgrasp.data.dataset import SequenceDataset, load_dataset
-from movgrasp.errors import CheckpointError, ConfigError, DataFormatError, MovgraspError, UpstreamMissingError
-from movgrasp.io import atomic_path, write_csv, write_json
+from movgrasp.data.dataset import SequenceDataset
+from movgrasp.errors import CheckpointError, ConfigError, MovgraspError
+from movgrasp.models.batches import _GatherBatch, key_step_weights, masked_mse
 from movgrasp.models.checkpoint import (
     JOINT_INPUTS,
     META_KEY,
@@ -47,9 +37,9 @@ from movgrasp.models.checkpoint import (
     checkpoint_meta,
     load_checkpoint,
 )
-from movgrasp.models.encoders import image_input
-from movgrasp.models.policies import MIXING_MODES, ModelConfig, build_model, config_from_mapping
-from movgrasp.models.pretrain import PretrainConfig, pretrain_encoder
+from movgrasp.models.networks import MIXING_MODES, ModelConfig, build_model, config_from_mapping
+from movgrasp.models.pretrain import PretrainConfig
+
 
 
 #: Checkpoint entry holding the random generators' state (for bit-exact resumption).
@@ -181,137 +171,11 @@ def trainer_config_from_mapping(data: Any) -> TrainerConfig:
     return cfg
 
 
-# --------------------------------------------------------------------------- data
-
-
-def read_training_dataset(path: Path, model_cfg: ModelConfig, model_key: str) -> SequenceDataset:
-    """Load a dataset written by ``augment`` and check it fits the model's encoder."""
-    if not path.is_file():
-        raise UpstreamMissingError(str(path), "augment")
-    ds = load_dataset(path)
-    if not ds.mask.any():
-        raise DataFormatError(f"{path}: key 'mask' has no real step; the dataset is empty")
-    image_shape = tuple(int(s) for s in ds.frames.shape[1:])
-    if image_shape != model_cfg.image_shape:
-        raise ConfigError(
-            f"{path}: key 'frames' holds images of {list(image_shape)} but {model_key}.image_height/"
-            f"image_width/image_channels configure the encoder for {list(model_cfg.image_shape)}"
-        )
-    if ds.joints.shape[-1] != model_cfg.joint_dim:
-        raise ConfigError(f"{path}: key 'joints' has {ds.joints.shape[-1]} joints but {model_key}.joint_dim is {model_cfg.joint_dim}")
-    return ds
-
-
-class _SequenceIds(Dataset):
-    def __init__(self, n: int) -> None:
-        self.n = n
-
-    def __len__(self) -> int:
-        return self.n
-
-    def __getitem__(self, i: int) -> int:
-        return i
-
-
-class _GatherBatch:
-    """Collate: sequence ids -> tensors with each distinct frame once (picklable for workers).
-
-    The batch of the last ids is kept: with the full batch every epoch asks for the same
-    sequences, and gathering and scaling the frames again would cost about a tenth of a step.
-    """
-
-    def __init__(self, ds: SequenceDataset) -> None:
-        self.ds = ds
-        self._last: tuple[tuple[int, ...], dict[str, torch.Tensor]] | None = None
-
-    def __call__(self, ids: list[int]) -> dict[str, torch.Tensor]:
-        key = tuple(int(i) for i in ids)
-        if self._last is not None and self._last[0] == key:
-            return dict(self._last[1])
-        b = self.ds.batch(ids)
-        images = image_input(torch.from_numpy(np.ascontiguousarray(b.frames)))
-        batch = {
-            # float32 [U, C, H, W] in [0, 1], each distinct frame once (channels-last: see ConvStack)
-            "images": images.contiguous(memory_format=torch.channels_last),
-            "frame_index": torch.from_numpy(b.frame_index),  # int64 [B, T] row of `images` per step
-            "joints": torch.from_numpy(b.joints),  # float32 [B, T, J]
-            "commands": torch.from_numpy(b.commands),  # float32 [B, T, J]
-            "mask": torch.from_numpy(b.mask),  # bool [B, T]
-        }
-        self._last = (key, batch)
-        return dict(batch)
-
-
-class SequenceDataModule(pl.LightningDataModule):
-    """Training (``<method>.npz``) and validation (``test.npz``) sequences, already loaded."""
-
-    def __init__(self, train: SequenceDataset, val: SequenceDataset, cfg: TrainConfig) -> None:
-        super().__init__()
-        self.train_set, self.val_set, self.cfg = train, val, cfg
-
-    def _loader(self, ds: SequenceDataset, shuffle: bool) -> DataLoader:
-        batch = len(ds) if self.cfg.batch_size == 0 else min(self.cfg.batch_size, len(ds))
-        return DataLoader(
-            _SequenceIds(len(ds)),
-            batch_size=batch,
-            shuffle=shuffle and batch < len(ds),
-            collate_fn=_GatherBatch(ds),
-            num_workers=self.cfg.num_workers,
-            persistent_workers=self.cfg.num_workers > 0,
-        )
-
-    def train_dataloader(self) -> DataLoader:
-        return self._loader(self.train_set, shuffle=True)
-
-    def val_dataloader(self) -> DataLoader:
-        return self._loader(self.val_set, shuffle=False)
-
-
-def fit_normalizer(ds: SequenceDataset, cfg: TrainConfig) -> JointNormalizer:
-    """Per-joint bounds over the training set's real steps, joints and commands together.
-
-    Inputs (measured joints or previous commands) and targets (commands) share one
-    scale, so a prediction can be fed back as an input (``input_mixing``).
-    """
-    return JointNormalizer.fit([ds.joints, ds.commands], [ds.mask, ds.mask], cfg.norm_low, cfg.norm_high)
-
-
-def masked_mse(
-    prediction: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, step_weight: torch.Tensor | None = None
-) -> torch.Tensor:
-    """Mean squared error over the steps where ``mask`` is True: [B, T, ...] -> scalar.
-
-    ``step_weight`` [B, T] weighs the steps (a weighted mean over the masked steps).
-    """
-    per_step = (prediction - target).pow(2).flatten(2).mean(-1)  # [B, T]
-    weight = mask.to(per_step.dtype)
-    if step_weight is not None:
-        weight = weight * step_weight
-    return (per_step * weight).sum() / weight.sum().clamp_min(1.0)
-
-
-def key_step_weights(target: torch.Tensor, mask: torch.Tensor, weight: float, quantile: float) -> torch.Tensor:
-    """[B, T] weights: 1 + ``weight`` at the steps whose target the two before predict worst.
-
-    The surprise of step t is |c_t - 2 c_{t-1} + c_{t-2}| (the error of extrapolating the
-    previous two commands; normalised units, all joints); steps above the ``quantile`` of
-    the real steps' surprises are the key steps (reach onset, stops, the gripper closing).
-    """
-    second = torch.zeros(target.shape[:2], dtype=target.dtype, device=target.device)
-    second[:, 2:] = (target[:, 2:] - 2 * target[:, 1:-1] + target[:, :-2]).norm(dim=-1)
-    real = mask.clone()
-    real[:, :2] = False
-    if not real.any():
-        return torch.ones_like(second)
-    threshold = torch.quantile(second[real], quantile)
-    return 1.0 + weight * ((second > threshold) & real).to(target.dtype)
-
-
 # --------------------------------------------------------------------------- module
 
 
 class MotionLightningModule(pl.LightningModule):
-    """Trains a :class:`~movgrasp.models.policies.MotionModel`; its checkpoints carry the policy meta."""
+    """Trains a :class:`~movgrasp.models.networks.MotionModel`; its checkpoints carry the policy meta."""
 
     def __init__(
         self,
@@ -482,268 +346,12 @@ class MotionLightningModule(pl.LightningModule):
         return loss
 
 
-class BestCheckpoint(ModelCheckpoint):
-    """``ModelCheckpoint`` of the lowest ``val_loss`` that also considers the final epoch.
-
-    With ``every_n_epochs`` > 1 Lightning only looks at every n-th epoch; a run whose
-    length is not a multiple of n would otherwise never judge its last epoch.
-    """
-
-    def on_validation_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
-        done = trainer.current_epoch + 1
-        final = trainer.max_epochs is not None and done >= trainer.max_epochs
-        if final and done % self._every_n_epochs != 0 and not self._should_skip_saving_checkpoint(trainer):
-            self._save_topk_checkpoint(trainer, self._monitor_candidates(trainer))
-        else:
-            super().on_validation_end(trainer, pl_module)
-
-
-class LastCheckpoint(pl.Callback):
-    """Write ``path`` every ``every_n_epochs`` epochs and after the final epoch (for resuming)."""
-
-    def __init__(self, path: Path, every_n_epochs: int) -> None:
-        self.path, self.every_n_epochs = Path(path), int(every_n_epochs)
-
-    def on_train_epoch_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
-        done = trainer.current_epoch + 1
-        if done % self.every_n_epochs == 0 or done >= (trainer.max_epochs or 0) or trainer.should_stop:
-            trainer.save_checkpoint(self.path)
-
-
-def _rebase_paths(value: Any, convert) -> Any:
-    """Apply ``convert`` to every path string (and dict key) in a callback's state."""
-    if isinstance(value, dict):
-        return {_rebase_paths(k, convert): _rebase_paths(v, convert) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return type(value)(_rebase_paths(v, convert) for v in value)
-    return convert(value) if isinstance(value, str) else value
-
-
-class AtomicCheckpointIO(TorchCheckpointIO):
-    """Checkpoints written to a temporary file and renamed (never a half-written ``last.ckpt``).
-
-    The same run writes the same bytes: the file is saved through a file object, so the
-    zip archive's root folder does not take the temporary file's random name.
-
-    Lightning's checkpoint callbacks store absolute paths (``dirpath``, ``best_model_path``,
-    ``best_k_models``). They are saved relative to the checkpoint's folder and made
-    absolute again on load, so the same run gives the same bytes in any clone.
-    """
-
-    def save_checkpoint(self, checkpoint: dict[str, Any], path, storage_options=None) -> None:
-        folder = os.path.abspath(os.path.dirname(path))
-
-        def relative(text: str) -> str:
-            if os.path.isabs(text) and (text == folder or text.startswith(folder + os.sep)):
-                return "@run/" + os.path.relpath(text, folder)
-            return text
-
-        checkpoint = dict(checkpoint)
-        if "callbacks" in checkpoint:
-            checkpoint["callbacks"] = _rebase_paths(checkpoint["callbacks"], relative)
-        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            torch.save(checkpoint, fh)  # to a file object: the zip's root is "archive", not the temporary file's random name
-
-    def load_checkpoint(self, path, map_location=None, weights_only=None) -> dict[str, Any]:
-        checkpoint = torch.load(path, map_location=map_location or "cpu", weights_only=True)
-        folder = os.path.abspath(os.path.dirname(path))
-
-        def absolute(text: str) -> str:
-            if text.startswith("@run/"):
-                return os.path.normpath(os.path.join(folder, text[len("@run/"):]))
-            return text
-
-        if "callbacks" in checkpoint:
-            checkpoint["callbacks"] = _rebase_paths(checkpoint["callbacks"], absolute)
-        return checkpoint
-
-
-# --------------------------------------------------------------------------- entry point
-
-
-def _check_resume(last: Path, model_cfg: ModelConfig, train_cfg: TrainConfig, normalizer: JointNormalizer, method: str) -> None:
-    """Refuse to continue from a ``last.ckpt`` made with another model, data or settings."""
-    ckpt = load_checkpoint(last, expected_kind=model_cfg.kind)
-    if ckpt.model_config != model_cfg:
-        raise CheckpointError(f"{last}: key 'movgrasp.model_config' differs from the configured model; delete {last.parent} to retrain")
-    if ckpt.method != method:
-        raise CheckpointError(f"{last}: key 'movgrasp.method' is {ckpt.method!r}, this run trains {method!r}")
-    same = np.array_equal(ckpt.normalizer.lower, normalizer.lower) and np.array_equal(ckpt.normalizer.upper, normalizer.upper)
-    if not same:
-        raise CheckpointError(f"{last}: key 'movgrasp.normalization' differs: the training data changed; delete {last.parent} to retrain")
-    if ckpt.joint_input != train_cfg.joint_input:
-        raise CheckpointError(f"{last}: key 'movgrasp.joint_input' is {ckpt.joint_input!r}, train.joint_input is {train_cfg.joint_input!r}")
-
-
-def _read_csv_rows(path: Path) -> list[dict[str, str]]:
-    import csv
-
-    if not path.is_file():
-        return []
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
-
-
-def train_model(
-    *,
-    name: str,
-    method: str,
-    seed: int,
-    model_cfg: ModelConfig,
-    train_cfg: TrainConfig,
-    trainer_cfg: TrainerConfig,
-    train_path: str | Path,
-    val_path: str | Path,
-    out_dir: str | Path,
-    model_key: str | None = None,
-) -> dict[str, Any]:
-    """Train one (method, model, seed) run into ``out_dir``; return the final metrics.
-
-    Writes ``last.ckpt`` and ``best.ckpt`` (lowest validation loss), ``metrics.csv``
-    (per-epoch ``train_loss``, ``val_loss``) and ``metrics.json`` (final clean train
-    and validation loss, best validation loss and its epoch). With ``train.resume``
-    an existing ``last.ckpt`` is continued from.
-    """
-    model_key = model_key or f"models.{name}"
-    model_cfg.validate(model_key)
-    train_cfg.validate()
-    out_dir = Path(out_dir)
-    torch.set_flush_denormal(True)
-    if train_cfg.num_threads > 0:
-        torch.set_num_threads(train_cfg.num_threads)
-    train_ds = read_training_dataset(Path(train_path), model_cfg, model_key)
-    val_ds = read_training_dataset(Path(val_path), model_cfg, model_key)
-    normalizer = fit_normalizer(train_ds, train_cfg)
-
-    last = out_dir / "last.ckpt"
-    ckpt_path = None
-    if train_cfg.resume and last.is_file():
-        _check_resume(last, model_cfg, train_cfg, normalizer, method)
-        ckpt_path = str(last)
-    previous_rows = _read_csv_rows(out_dir / "metrics.csv") if ckpt_path else []
-
-    pl.seed_everything(seed, workers=True, verbose=False)
-    module = MotionLightningModule(model_cfg, train_cfg, normalizer, name=name, method=method, seed=seed, out_dir=out_dir)
-    pretrain_metrics: dict[str, float] = {}
-    if train_cfg.pretrain.steps > 0 and ckpt_path is None:  # a resumed run has its encoder in last.ckpt
-        pretrain_metrics = pretrain_encoder(
-            module.model.encoder, model_cfg.encoder, train_ds.frames, train_cfg.pretrain, seed,
-            model_cfg.image_height, model_cfg.image_width,
-        )
-    if train_cfg.pretrain.freeze:
-        module.model.encoder.requires_grad_(False)
-    datamodule = SequenceDataModule(train_ds, val_ds, train_cfg)
-    checkpoints = BestCheckpoint(
-        dirpath=out_dir,
-        filename="best",
-        monitor="val_loss",
-        mode="min",
-        save_top_k=1,
-        save_last=False,  # Lightning 2.6 writes `last` only when `best` improves: see LastCheckpoint
-        every_n_epochs=train_cfg.checkpoint_every_n_epochs,
-        enable_version_counter=False,
-        auto_insert_metric_name=False,
-    )
-    trainer = pl.Trainer(
-        accelerator=trainer_cfg.accelerator,
-        devices=trainer_cfg.devices,
-        strategy=trainer_cfg.strategy,
-        num_nodes=trainer_cfg.num_nodes,
-        precision=trainer_cfg.precision,
-        deterministic=trainer_cfg.deterministic,
-        max_epochs=train_cfg.max_epochs,
-        check_val_every_n_epoch=trainer_cfg.check_val_every_n_epoch,
-        log_every_n_steps=trainer_cfg.log_every_n_steps,
-        enable_progress_bar=trainer_cfg.enable_progress_bar,
-        enable_model_summary=False,
-        num_sanity_val_steps=0,
-        gradient_clip_val=train_cfg.gradient_clip_val or None,
-        logger=CSVLogger(str(out_dir), name="", version=""),
-        callbacks=[checkpoints, LastCheckpoint(out_dir / "last.ckpt", train_cfg.checkpoint_every_n_epochs)],
-        plugins=[AtomicCheckpointIO()],
-        default_root_dir=str(out_dir),
-    )
-    interrupted = False
-    try:
-        with warnings.catch_warnings():
-            # Resuming writes into the run's own folder on purpose; the pytree notice is Lightning's own.
-            warnings.filterwarnings("ignore", message=r".*exists and is not empty.*")
-            warnings.filterwarnings("ignore", message=r".*LeafSpec.*")
-            trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path, weights_only=True)
-    except SIGTERMException:  # a SystemExit without a code: the stage would exit 0 unfinished
-        interrupted = True
-    finally:
-        if trainer.is_global_zero:
-            _merge_metrics_csv(out_dir / "metrics.csv", previous_rows, start_epoch=_resumed_epoch(ckpt_path))
-    if interrupted or trainer.received_sigterm:  # Lightning stops cleanly on SIGTERM; the run is not finished
-        raise TrainingInterruptedError(
-            f"{out_dir}: training stopped by SIGTERM after {int(trainer.current_epoch)} of {train_cfg.max_epochs} epochs; "
-            f"{last} holds the last epoch: run the stage again to resume"
-        )
-    metrics = {
-        "train_loss": module.dataset_loss(train_ds),
-        "val_loss": module.dataset_loss(val_ds),
-        "val_free_loss": module.dataset_loss(val_ds, free_running=True),
-        **pretrain_metrics,
-        # After ddp_spawn this process's trainer has no loop state: count from what rank 0 wrote.
-        "epochs": load_checkpoint(last).epoch + 1,
-    }
-    best = Path(checkpoints.best_model_path) if checkpoints.best_model_path else None
-    if best is not None and best.is_file():
-        score = checkpoints.best_model_score
-        if score is None:  # ddp_spawn sends back best_model_path only: the score is in the file's callback state
-            score = torch.load(best, map_location="cpu", weights_only=True)["callbacks"][checkpoints.state_key]["best_model_score"]
-        metrics["best_val_loss"] = float(score)
-        metrics["best_epoch"] = load_checkpoint(best).epoch
-    for key, value in metrics.items():
-        if isinstance(value, float) and not math.isfinite(value):
-            raise TrainingDivergedError(f"{out_dir}: final {key} is {value}")
-    if trainer.is_global_zero:
-        write_json(out_dir / "metrics.json", metrics)
-    return metrics
-
-
-def _resumed_epoch(ckpt_path: str | None) -> int | None:
-    if ckpt_path is None:
-        return None
-    return int(torch.load(ckpt_path, map_location="cpu", weights_only=True)["epoch"])
-
-
-def _merge_metrics_csv(path: Path, previous: list[dict[str, str]], start_epoch: int | None) -> None:
-    """Rewrite ``metrics.csv`` atomically, keeping the epochs before a resume.
-
-    Lightning's CSV logger starts a fresh file when a run resumes; the rows of the
-    epochs the checkpoint already covers are put back in front.
-    """
-    import pandas as pd
-
-    current = _read_csv_rows(path)
-    if start_epoch is not None:
-        previous = [r for r in previous if r.get("epoch", "") != "" and int(float(r["epoch"])) <= start_epoch]
-    else:
-        previous = []
-    rows = previous + current
-    if not rows:
-        return
-    frame = pd.DataFrame(rows).replace("", np.nan)
-    frame["epoch"] = frame["epoch"].astype(float).astype(int)
-    # Lightning writes training and validation metrics of an epoch on separate rows: one row per epoch.
-    frame = frame.groupby("epoch", sort=True).first().reset_index()
-    columns = ["epoch", "step"] + sorted(c for c in frame.columns if c not in ("epoch", "step"))
-    frame = frame[[c for c in columns if c in frame.columns]]
-    frame["step"] = frame["step"].astype(float).astype(int)
-    write_csv(path, frame)
-
 __all__ = [
     "MotionLightningModule",
-    "SequenceDataModule",
     "TrainConfig",
     "TrainerConfig",
     "TrainingDivergedError",
     "TrainingInterruptedError",
-    "fit_normalizer",
-    "masked_mse",
     "train_config_from_mapping",
-    "train_model",
     "trainer_config_from_mapping",
 ]

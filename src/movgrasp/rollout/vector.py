@@ -14,7 +14,7 @@ already done, so the rows are the same however the work is spread or resumed.
 A trial does not depend on the batch it ran in, bit for bit: its record is a function
 of the policy, its seed and reset options, and the twin's config only. ``Policy.step``
 computes every row in network calls of one fixed shape
-(:data:`movgrasp.models.policy.MODEL_ROWS` rows), so a row's numbers do not depend on
+(:data:`movgrasp.models.runtime.MODEL_ROWS` rows), so a row's numbers do not depend on
 the batch size, its place in the batch or the other rows; physics and rendering are per
 env, and each env is reset with its trial's own seed, so reusing an env for later
 trials changes nothing. The same trial run alone

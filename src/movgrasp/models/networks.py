@@ -2,7 +2,7 @@
 
 Every model reads a camera frame i_t (through an image encoder, f_t = CNN(i_t)) and the
 joint vector a_t, and predicts the next joint command â_{t+1}. All work in normalised
-joint units; :class:`movgrasp.models.policy.Policy` converts to and from real units.
+joint units; :class:`movgrasp.models.runtime.Policy` converts to and from real units.
 
 ``lstm``  the paper's model: f_t ⊕ a_t -> LSTM (hidden 50, the size the paper's PCA
           shows) -> linear -> â_{t+1}.

@@ -1,0 +1,75 @@
+"""A training batch: the collate that gathers each unique source frame once, and the masked losses."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from movgrasp.data.dataset import SequenceDataset
+from movgrasp.models.encoders import image_input
+
+
+
+class _GatherBatch:
+    """Collate: sequence ids -> tensors with each distinct frame once (picklable for workers).
+
+    The batch of the last ids is kept: with the full batch every epoch asks for the same
+    sequences, and gathering and scaling the frames again would cost about a tenth of a step.
+    """
+
+    def __init__(self, ds: SequenceDataset) -> None:
+        self.ds = ds
+        self._last: tuple[tuple[int, ...], dict[str, torch.Tensor]] | None = None
+
+    def __call__(self, ids: list[int]) -> dict[str, torch.Tensor]:
+        key = tuple(int(i) for i in ids)
+        if self._last is not None and self._last[0] == key:
+            return dict(self._last[1])
+        b = self.ds.batch(ids)
+        images = image_input(torch.from_numpy(np.ascontiguousarray(b.frames)))
+        batch = {
+            # float32 [U, C, H, W] in [0, 1], each distinct frame once (channels-last: see ConvStack)
+            "images": images.contiguous(memory_format=torch.channels_last),
+            "frame_index": torch.from_numpy(b.frame_index),  # int64 [B, T] row of `images` per step
+            "joints": torch.from_numpy(b.joints),  # float32 [B, T, J]
+            "commands": torch.from_numpy(b.commands),  # float32 [B, T, J]
+            "mask": torch.from_numpy(b.mask),  # bool [B, T]
+        }
+        self._last = (key, batch)
+        return dict(batch)
+
+
+def masked_mse(
+    prediction: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, step_weight: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Mean squared error over the steps where ``mask`` is True: [B, T, ...] -> scalar.
+
+    ``step_weight`` [B, T] weighs the steps (a weighted mean over the masked steps).
+    """
+    per_step = (prediction - target).pow(2).flatten(2).mean(-1)  # [B, T]
+    weight = mask.to(per_step.dtype)
+    if step_weight is not None:
+        weight = weight * step_weight
+    return (per_step * weight).sum() / weight.sum().clamp_min(1.0)
+
+
+def key_step_weights(target: torch.Tensor, mask: torch.Tensor, weight: float, quantile: float) -> torch.Tensor:
+    """[B, T] weights: 1 + ``weight`` at the steps whose target the two before predict worst.
+
+    The surprise of step t is |c_t - 2 c_{t-1} + c_{t-2}| (the error of extrapolating the
+    previous two commands; normalised units, all joints); steps above the ``quantile`` of
+    the real steps' surprises are the key steps (reach onset, stops, the gripper closing).
+    """
+    second = torch.zeros(target.shape[:2], dtype=target.dtype, device=target.device)
+    second[:, 2:] = (target[:, 2:] - 2 * target[:, 1:-1] + target[:, :-2]).norm(dim=-1)
+    real = mask.clone()
+    real[:, :2] = False
+    if not real.any():
+        return torch.ones_like(second)
+    threshold = torch.quantile(second[real], quantile)
+    return 1.0 + weight * ((second > threshold) & real).to(target.dtype)
+
+
+__all__ = [
+    "masked_mse",
+]
