@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     from movgrasp.models.lightning_module import (
         TrainConfig, TrainerConfig, train_config_from_mapping, trainer_config_from_mapping,
     )
-    from movgrasp.rollout.evaluate import make_sim_env
+    from movgrasp.rollout.backends import make_sim_env
     from movgrasp.rollout.loop import LoopConfig
     from movgrasp.teleop.operator import OperatorConfig
     from movgrasp.world import WorldConfig

@@ -9,7 +9,7 @@
                      backward, Adam step, and the validation pass on ``test``
 ``train_total_s``    :func:`movgrasp.models.train_model` end to end with the paper's ``train``
                      settings (600 epochs, checkpoints, metrics files)
-``eval_grid_s``      :func:`movgrasp.rollout.evaluate.evaluate_policy` on the Table I grid
+``eval_grid_s``      :func:`movgrasp.rollout.evaluation.evaluate_policy` on the Table I grid
                      (8 conditions x 5 lanes x 20 trials = 800 episodes) with the paper's
                      ``eval`` settings (workers, batch size, videos)
 ``lockstep``         the same B trials run one at a time (``run_trial``) and in lock-step
@@ -203,7 +203,8 @@ def bench_lockstep(make_env, policy: Any, trials: int, steps: int, loop: LoopCon
 
 def bench_eval_grid(checkpoint: Path, eval_raw: dict[str, Any], world: Any, out_dir: Path) -> dict[str, Any]:
     """``eval_grid_s``: the Table I task of ``eval_raw`` (the composed ``eval`` mapping)."""
-    from movgrasp.rollout.evaluate import RunInfo, eval_config_from_mapping, evaluate_policy
+    from movgrasp.rollout.eval_config import RunInfo, eval_config_from_mapping
+    from movgrasp.rollout.evaluation import evaluate_policy
     from movgrasp.rollout.grid import build_trials
 
     raw = {k: v for k, v in eval_raw.items() if k != "checkpoint"}

@@ -18,7 +18,7 @@ def test_module_edges_resolve_to_modules_of_the_package():
     assert set(edges) == set(modules())
     assert all(t in edges for targets in edges.values() for t in targets)
     # from-imports of a name resolve to the module that defines it; lazy imports count
-    assert "movgrasp.models.runtime" in edges["movgrasp.evaluate"] or "movgrasp.rollout.evaluate" in edges["movgrasp.evaluate"]
+    assert "movgrasp.models.runtime" in edges["movgrasp.evaluate"] or "movgrasp.rollout.evaluation" in edges["movgrasp.evaluate"]
     assert "movgrasp.stage" in edges["movgrasp.train"]
 
 

@@ -1,4 +1,4 @@
-# Closed-loop evaluation in the twin (paper section V): mirrors movgrasp.rollout.evaluate.EvalConfig.
+# Closed-loop evaluation in the twin (paper section V): mirrors movgrasp.rollout.eval_config.EvalConfig.
 # Trial seeds: seed_base + a stable integer of (task, condition, lane, object, trial),
 # apart from the teaching seeds (0 upward) so no trial repeats a demonstration.
 seed_base: 100000

@@ -53,7 +53,8 @@ def evaluate_from_config(cfg: DictConfig, operator: Any = None) -> dict[str, Any
     from tqdm import tqdm
 
     from movgrasp.errors import ConfigError
-    from movgrasp.rollout.evaluate import RunInfo, eval_config_from_mapping, evaluate_policy
+    from movgrasp.rollout.eval_config import RunInfo, eval_config_from_mapping
+    from movgrasp.rollout.evaluation import evaluate_policy
     from movgrasp.rollout.grid import build_trials
     from movgrasp.world import WorldConfig
 
@@ -117,7 +118,7 @@ def _hardware_backend(robot: dict, eval_cfg: Any, run: Any, operator: Any) -> tu
     import dataclasses
 
     from movgrasp.robot.hardware import HardwareEnvFactory, hardware_config_from_dict
-    from movgrasp.rollout.evaluate import hardware_arm_facts, hardware_reset_options
+    from movgrasp.rollout.backends import hardware_arm_facts, hardware_reset_options
     from movgrasp.rollout.vector import VectorConfig
 
     hardware = hardware_config_from_dict(robot)

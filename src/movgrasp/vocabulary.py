@@ -25,7 +25,7 @@ TASKS: tuple[str, ...] = ("table1", "disturbance", "untaught-objects", "rolling-
 #: (the meaning of each is tabled there); a successful trial carries "".
 FAILURE_LABELS: tuple[str, ...] = ("early", "late", "no_reach", "dropped", "knocked", "nan_action")
 #: Columns of ``trials.csv``, in file order: the trials contract, written by ``evaluate``
-#: (:mod:`movgrasp.rollout.evaluate`) and read by ``report`` (:mod:`movgrasp.analysis.trials`).
+#: (:mod:`movgrasp.rollout.evaluation`) and read by ``report`` (:mod:`movgrasp.analysis.trials`).
 TRIAL_COLUMNS: tuple[str, ...] = (
     "method", "model", "seed", "task", "condition", "lane", "positions", "object",
     "trial", "trial_seed", "success", "failure", "grasp_time", "episode_time", "backend",

@@ -127,7 +127,7 @@ def tiny_eval_conf(**changes) -> dict:
 
 
 def test_record_defaults_to_none_and_leaves_the_fingerprint_alone():
-    from movgrasp.rollout.evaluate import eval_config_from_mapping
+    from movgrasp.rollout.eval_config import eval_config_from_mapping
 
     cfg = eval_config_from_mapping(tiny_eval_conf())
     assert cfg.media.record == "none" and "record" not in cfg.to_dict()["media"]
@@ -139,14 +139,16 @@ def test_record_defaults_to_none_and_leaves_the_fingerprint_alone():
     ({"record": "rerun", "record_images": False}, "set eval.record_images=true"),
 ])
 def test_bad_record_option_names_the_key(changes, message):
-    from movgrasp.rollout.evaluate import eval_config_from_mapping
+    from movgrasp.rollout.eval_config import eval_config_from_mapping
 
     with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
         eval_config_from_mapping(tiny_eval_conf(**changes))
 
 
 def test_evaluate_with_record_rerun_writes_the_videos_trials_as_recordings(tmp_path: Path):
-    from movgrasp.rollout.evaluate import IdealPolicy, RunInfo, eval_config_from_mapping, evaluate_policy
+    from movgrasp.rollout.eval_config import RunInfo, eval_config_from_mapping
+    from movgrasp.rollout.evaluation import evaluate_policy
+    from movgrasp.rollout.policy_sources import IdealPolicy
     from movgrasp.world import WorldConfig
 
     run = RunInfo("proposed", "ideal", 0)
@@ -187,7 +189,9 @@ class _Interrupt(Exception):
 
 def test_recordings_survive_an_interrupted_and_resumed_run(tmp_path: Path):
     """The trials' traces go through .partial/: a resumed run writes the same recordings."""
-    from movgrasp.rollout.evaluate import IdealPolicy, RunInfo, eval_config_from_mapping, evaluate_policy
+    from movgrasp.rollout.eval_config import RunInfo, eval_config_from_mapping
+    from movgrasp.rollout.evaluation import evaluate_policy
+    from movgrasp.rollout.policy_sources import IdealPolicy
     from movgrasp.world import WorldConfig
 
     cfg = eval_config_from_mapping(tiny_eval_conf(record="rerun", batch_size=1))

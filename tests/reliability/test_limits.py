@@ -106,7 +106,8 @@ def test_nan_policy_stops_its_trial_labels_it_and_the_grid_goes_on(tmp_path, pol
     from pathlib import Path
 
     from movgrasp.analysis.trials import read_trials
-    from movgrasp.rollout.evaluate import RunInfo, eval_config_from_mapping, evaluate_policy
+    from movgrasp.rollout.eval_config import RunInfo, eval_config_from_mapping
+    from movgrasp.rollout.evaluation import evaluate_policy
     from movgrasp.world import WorldConfig
 
     raw = yaml.safe_load((Path(__file__).parents[2] / "conf" / "eval" / "default.yaml").read_text())

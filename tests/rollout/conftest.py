@@ -17,7 +17,9 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # scripted.py (also for spawned workers)
 
-from movgrasp.rollout.evaluate import EventConfig, IdealPolicy, make_sim_env, sim_arm_facts, sim_reset_options  # noqa: E402
+from movgrasp.rollout.backends import make_sim_env, sim_arm_facts, sim_reset_options  # noqa: E402
+from movgrasp.rollout.eval_config import EventConfig  # noqa: E402
+from movgrasp.rollout.policy_sources import IdealPolicy  # noqa: E402
 from movgrasp.rollout.grid import TrialSpec  # noqa: E402
 from movgrasp.rollout.loop import LoopConfig, run_trial  # noqa: E402
 

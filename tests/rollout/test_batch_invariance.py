@@ -17,9 +17,10 @@ import numpy as np
 import pytest
 import yaml
 
-from movgrasp.rollout.evaluate import (
-    EventConfig, RunInfo, eval_config_from_mapping, evaluate_policy, load_policy, make_sim_env, sim_reset_options,
-)
+from movgrasp.rollout.backends import make_sim_env, sim_reset_options
+from movgrasp.rollout.eval_config import EventConfig, RunInfo, eval_config_from_mapping
+from movgrasp.rollout.evaluation import evaluate_policy
+from movgrasp.rollout.policy_sources import load_policy
 from movgrasp.rollout.grid import build_trials
 from movgrasp.rollout.loop import LoopConfig, TrialLog
 from movgrasp.rollout.vector import TrialJob, VectorConfig, make_batches, run_batches

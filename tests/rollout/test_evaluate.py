@@ -10,12 +10,9 @@ import yaml
 
 from movgrasp.analysis.trials import read_trials
 from movgrasp.errors import CheckpointError, ConfigError
-from movgrasp.rollout.evaluate import (
-    IdealPolicy,
-    RunInfo,
-    eval_config_from_mapping,
-    evaluate_policy,
-)
+from movgrasp.rollout.eval_config import RunInfo, eval_config_from_mapping
+from movgrasp.rollout.evaluation import evaluate_policy
+from movgrasp.rollout.policy_sources import IdealPolicy
 from movgrasp.vocabulary import TRIAL_COLUMNS
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "eval" / "default.yaml"

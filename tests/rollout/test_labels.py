@@ -5,7 +5,8 @@ import pytest
 from conftest import make_trial, options
 from scripted import HoldHome, IdealThenOpen, NaNAt, WaitAndClose
 
-from movgrasp.rollout.evaluate import IdealPolicy, summarise_logs
+from movgrasp.rollout.policy_sources import IdealPolicy
+from movgrasp.rollout.summaries import summarise_logs
 from movgrasp.rollout.labels import LabelConfig, closing_steps, returned_home
 from movgrasp.rollout.loop import LoopConfig, run_trial
 

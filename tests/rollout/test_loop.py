@@ -6,7 +6,7 @@ from conftest import make_trial, options
 from scripted import Constant, HoldHome, NaNAt
 
 from movgrasp.errors import ConfigError
-from movgrasp.rollout.evaluate import IdealPolicy
+from movgrasp.rollout.policy_sources import IdealPolicy
 from movgrasp.rollout.loop import LoopConfig, clip_command, command_limits, run_trial
 
 

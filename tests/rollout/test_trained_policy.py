@@ -5,7 +5,8 @@ import pytest
 from conftest import make_trial, options
 
 from movgrasp.models import Policy
-from movgrasp.rollout.evaluate import make_sim_env, summarise_logs
+from movgrasp.rollout.backends import make_sim_env
+from movgrasp.rollout.summaries import summarise_logs
 from movgrasp.rollout.labels import LabelConfig
 from movgrasp.rollout.loop import LoopConfig, command_limits, run_trial
 from movgrasp.rollout.vector import TrialJob, run_lockstep

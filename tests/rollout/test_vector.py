@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from conftest import make_trial, options
 
-from movgrasp.rollout.evaluate import IdealPolicy, make_sim_env, sim_arm_facts, summarise_logs
+from movgrasp.rollout.backends import make_sim_env, sim_arm_facts
+from movgrasp.rollout.policy_sources import IdealPolicy
+from movgrasp.rollout.summaries import summarise_logs
 from movgrasp.rollout.labels import LabelConfig
 from movgrasp.rollout.loop import LoopConfig, run_trial
 from movgrasp.rollout.vector import TrialJob, VectorConfig, make_batches, run_batches, run_lockstep

@@ -154,7 +154,7 @@ def trace_from_rollout(path: str | Path) -> Trace:
 
 def trace_from_trial(images: np.ndarray | None, arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> Trace:
     """One trial recorded by ``evaluate``: ``arrays`` holds ``joints``, ``commands`` and
-    :data:`movgrasp.rollout.evaluate.TRACE_INFO_KEYS` (``time`` is the env's clock after each step)."""
+    :data:`movgrasp.rollout.eval_config.TRACE_INFO_KEYS` (``time`` is the env's clock after each step)."""
     steps = len(arrays["commands"])
     trace = Trace(
         time=np.asarray(arrays["time"], dtype=np.float64), images=None if images is None else np.asarray(images)[:steps],
