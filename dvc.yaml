@@ -224,7 +224,10 @@ stages:
       - src/movgrasp/analysis/selection.py
       - src/movgrasp/analysis/figures.py
       - src/movgrasp/analysis/pca.py
-      - src/movgrasp/analysis/report.py
+      - src/movgrasp/analysis/reading.py
+      - src/movgrasp/analysis/report_config.py
+      - src/movgrasp/analysis/reporting.py
+      - src/movgrasp/analysis/states.py
       - src/movgrasp/analysis/stats.py
       - src/movgrasp/analysis/tables.py
       - src/movgrasp/analysis/trials.py

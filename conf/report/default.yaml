@@ -1,5 +1,5 @@
 # The report stage (paper V-A, V-B, V-F; Table I, Fig. 5, Fig. 7).
-# Mirrors movgrasp.analysis.report.ReportConfig; paths come from `paths` and `runs`.
+# Mirrors movgrasp.analysis.report_config.ReportConfig; paths come from `paths` and `runs`.
 results_dir: null     # null = paths.results (evaluate outputs: <run>/trials.csv)
 models_dir: null      # null = paths.models (train outputs: <run>/metrics.csv, checkpoints)
 raw_dir: null         # null = paths.raw (teach outputs; PCA patterns)

@@ -3,7 +3,8 @@
     python -m movgrasp.report                               # reports/ from results/ and models/
     python -m movgrasp.report report.sweep_dir=sweeps/x     # summarise a Hydra multirun folder
 
-The library is :mod:`movgrasp.analysis.report`; this module only parses config.
+The library is :mod:`movgrasp.analysis.reporting` (config: :mod:`movgrasp.analysis.report_config`);
+this module only parses config.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ from movgrasp.stage import output_root, run_stage
 
 
 def report_from_config(cfg: DictConfig) -> dict:
-    from movgrasp.analysis.report import build_report, report_config_from_dict
+    from movgrasp.analysis.report_config import report_config_from_dict
+    from movgrasp.analysis.reporting import build_report
 
     report = OmegaConf.to_container(cfg.report, resolve=True)
     paths = OmegaConf.to_container(cfg.paths, resolve=True) if "paths" in cfg else {}

@@ -5,7 +5,8 @@ import math
 import pandas as pd
 
 from movgrasp.analysis.ablations import ablations_markdown, build_ablations, configuration_of, job_overrides
-from movgrasp.analysis.report import build_report, report_config_from_dict
+from movgrasp.analysis.report_config import report_config_from_dict
+from movgrasp.analysis.reporting import build_report
 
 from .synthetic import trial_rows, write_trials
 

@@ -8,7 +8,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from movgrasp.analysis.report import OUTPUTS, SWEEP_OUTPUTS, build_report, report_config_from_dict
+from movgrasp.analysis.report_config import report_config_from_dict
+from movgrasp.analysis.reporting import OUTPUTS, SWEEP_OUTPUTS, build_report
 from movgrasp.errors import ConfigError, DataFormatError, UpstreamMissingError
 
 from .synthetic import (

@@ -14,7 +14,7 @@ two numbers the picture only suggests:
   the proposed method's success at untaught positions.
 
 The functions here are pure: they take a states array ``[N, T, D]`` with per-sequence
-labels and an optional validity mask ``[N, T]``; :mod:`movgrasp.analysis.report` collects
+labels and an optional validity mask ``[N, T]``; :mod:`movgrasp.analysis.states` collects
 the states from checkpoints.
 """
 
