@@ -9,7 +9,6 @@ from movgrasp.data.dataset import SequenceDataset
 from movgrasp.models.encoders import image_input
 
 
-
 class _GatherBatch:
     """Collate: sequence ids -> tensors with each distinct frame once (picklable for workers).
 

@@ -14,7 +14,6 @@ from pytorch_lightning.plugins.io import TorchCheckpointIO
 from movgrasp.io import atomic_path
 
 
-
 class BestCheckpoint(ModelCheckpoint):
     """``ModelCheckpoint`` of the lowest ``val_loss`` that also considers the final epoch.
 

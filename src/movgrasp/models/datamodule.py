@@ -22,7 +22,6 @@ from movgrasp.models.lightning_module import TrainConfig
 from movgrasp.models.networks import ModelConfig
 
 
-
 # --------------------------------------------------------------------------- data
 
 

@@ -41,7 +41,6 @@ from movgrasp.models.networks import MIXING_MODES, ModelConfig, build_model, con
 from movgrasp.models.pretrain import PretrainConfig
 
 
-
 #: Checkpoint entry holding the random generators' state (for bit-exact resumption).
 RNG_KEY = "movgrasp_rng"
 

@@ -29,7 +29,6 @@ from movgrasp.models.networks import ModelConfig
 from movgrasp.models.pretrain import pretrain_encoder
 
 
-
 # --------------------------------------------------------------------------- entry point
 
 

@@ -13,7 +13,6 @@ from movgrasp.rollout.grid import GridConfig, TrialSpec
 from movgrasp.rollout.summaries import ArmFacts
 
 
-
 # --------------------------------------------------------------------------- the twin
 
 

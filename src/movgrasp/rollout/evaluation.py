@@ -53,7 +53,6 @@ from movgrasp.rollout.vector import TrialJob, make_batches, run_batches
 from movgrasp.vocabulary import TASKS, TRIAL_COLUMNS
 
 
-
 # --------------------------------------------------------------------------- the entry
 
 

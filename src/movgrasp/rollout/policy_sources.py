@@ -9,7 +9,6 @@ import numpy as np
 from movgrasp.errors import ConfigError
 
 
-
 class IdealPolicy:
     """The world's ground-truth controller (``movgrasp.teleop.ideal``) behind :class:`PolicyLike`.
 

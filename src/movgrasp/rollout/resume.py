@@ -9,7 +9,6 @@ from typing import Any
 import numpy as np
 
 
-
 PARTIAL_DIR = ".partial"
 #: Bump when a change here changes what a finished batch holds (invalidates .partial/).
 #: 2: ``Policy.step`` became batch-invariant (other bits than version 1's batches).

@@ -17,7 +17,6 @@ from movgrasp.rollout.loop import TrialLog
 from movgrasp.vocabulary import FAILURE_LABELS, TASKS
 
 
-
 # --------------------------------------------------------------------------- summaries
 
 
