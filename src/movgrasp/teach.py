@@ -22,7 +22,6 @@ from movgrasp.stage import output_root, run_stage
 
 def teach_from_config(cfg: DictConfig, keys=None) -> dict:
     """Run the stage on the composed config; ``keys`` replaces the terminal (hardware source)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from tqdm import tqdm
 
     from movgrasp.teleop.operator import OperatorConfig

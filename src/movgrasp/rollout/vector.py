@@ -25,7 +25,6 @@ workers gives the same commands, states and outcome
 
 from __future__ import annotations
 
-import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Mapping, Sequence
@@ -191,7 +190,6 @@ _WORKER: _Worker | None = None
 
 def set_torch_threads(threads: int) -> int | None:
     """Set torch's intra-op threads; returns the previous count (None without torch)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import torch
     except ImportError:  # pragma: no cover - torch is a dependency

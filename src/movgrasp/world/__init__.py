@@ -1,6 +1,11 @@
 """MuJoCo twin of the paper's conveyor-grasp setup (scene, belt profiles, objects, env).
 
-Importing this package registers ``movgrasp/ConveyorGrasp-v0`` with Gymnasium.
+Importing this package registers ``movgrasp/ConveyorGrasp-v0`` with Gymnasium and sets
+``MUJOCO_GL=egl`` (headless rendering) unless it is set already: MuJoCo reads it once, when
+``mujoco`` is first imported, and every module of ours that imports ``mujoco`` lies in this
+package or is imported only from it (``robot.mujoco_robot``, by ``env``), so this is the one
+library place that runs early enough, also for ``python -m movgrasp.world.figures`` and for
+evaluation workers. The stages set it too, in :func:`movgrasp.stage.run_stage`.
 """
 
 from __future__ import annotations

@@ -45,23 +45,20 @@ from which it bounces back) at release.
 from __future__ import annotations
 
 import math
-import os
 from collections import deque
 from importlib import resources
 from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import gymnasium as gym
+import mujoco
+import numpy as np
 
-import gymnasium as gym  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from movgrasp.errors import ConfigError  # noqa: E402
-from movgrasp.robot.mujoco_robot import MujocoRobot  # noqa: E402
-from movgrasp.vocabulary import LANES  # noqa: E402
-from movgrasp.world.config import WorldConfig  # noqa: E402
-from movgrasp.world.objects import ObjectSpec, add_object, get_object, object_mass_scale  # noqa: E402
-from movgrasp.world.profiles import BeltProfile  # noqa: E402
+from movgrasp.errors import ConfigError
+from movgrasp.robot.mujoco_robot import MujocoRobot
+from movgrasp.vocabulary import LANES
+from movgrasp.world.config import WorldConfig
+from movgrasp.world.objects import ObjectSpec, add_object, get_object, object_mass_scale
+from movgrasp.world.profiles import BeltProfile
 
 EVENT_KINDS = ("push", "relocate", "roll")
 OPTION_KEYS = ("lane", "profile", "object", "event", "release_delay_steps")

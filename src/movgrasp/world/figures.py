@@ -7,14 +7,11 @@ writes ``reports/figures/teach_demo.png`` and ``reports/figures/scene.png``.
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from movgrasp.io import atomic_path  # noqa: E402
+from movgrasp.io import atomic_path
 
 
 def contact_sheet(images: np.ndarray, path: str | Path, *, every: int = 5, columns: int = 6, title: str = "") -> Path:
