@@ -49,3 +49,12 @@ def test_only_the_stage_modules_import_hydra():
     allowed = {f"movgrasp.{name}" for name in (*STAGES, "stage", "compose")}
     found = {m for m in modules() if imports_hydra(m)}
     assert found and found <= allowed, sorted(found - allowed)
+
+
+def test_no_library_module_shares_a_stage_or_sibling_name():
+    """``python -m movgrasp.<stage>`` is the stage; no library module is called the same, and
+    no two modules of one package differ only by a plural ``s`` (``policy``/``policies``)."""
+    library = [m for m in modules() if m.count(".") > 1]
+    assert not [m for m in library if m.rsplit(".", 1)[1] in STAGES]
+    names = set(modules())
+    assert not [m for m in names if m + "s" in names]

@@ -1,7 +1,7 @@
 """Stage ``replay``: every training sequence sent open loop in the twin (the data's ceiling).
 
 Reads ``<paths.datasets>/<name>.npz`` for each name in ``replay.datasets`` and writes
-``<paths.results>/replay/replay.csv`` (:data:`movgrasp.rollout.replay.REPLAY_COLUMNS`):
+``<paths.results>/replay/replay.csv`` (:data:`movgrasp.rollout.open_loop.REPLAY_COLUMNS`):
 one row per sequence and seed, teaching and fresh (``replay.seed_base`` + sequence);
 ``replay.limit`` replays only each dataset's first sequences (the small config)::
 
@@ -28,7 +28,7 @@ def replay_from_config(cfg: DictConfig) -> dict[str, Any]:
     from movgrasp.data.dataset import load_dataset
     from movgrasp.errors import ConfigError, UpstreamMissingError
     from movgrasp.io import write_csv
-    from movgrasp.rollout.replay import REPLAY_COLUMNS, replay_dataset
+    from movgrasp.rollout.open_loop import REPLAY_COLUMNS, replay_dataset
     from movgrasp.world import WorldConfig
 
     c = OmegaConf.to_container(cfg, resolve=True)

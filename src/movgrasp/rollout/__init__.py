@@ -5,7 +5,7 @@ batching, failure labels and the ``evaluate`` stage's library entry.
 ``loop``            the backend-independent 10 Hz control loop with command clipping
 ``vector``          many trials in lock-step (one batched policy call per step), in workers
 ``labels``          failure labels (early, late, no_reach, dropped, knocked) from the recorded state
-``replay``          open-loop replay of training sequences
+``open_loop``       open-loop replay of training sequences
 ``eval_config``     the ``eval`` config and its validated reader
 ``backends``        the twin's and the real arm's env helpers (reset options, arm facts)
 ``policy_sources``  the ideal controller and a trained checkpoint as policies
