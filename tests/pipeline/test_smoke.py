@@ -2,7 +2,9 @@
 
 One `dvc repro` of experiment=ci builds every stage; the tests then check the outputs,
 that `python -m movgrasp.parallel_repro` (2 stages at once) on a copy of the same scratch
-repository leaves the same dvc.lock and the same bytes, that a second `dvc repro` does
+repository, in another folder, leaves the same dvc.lock and the same bytes (raw logs,
+datasets, checkpoint files, trials, reports: the same config gives the same bytes in two
+clean runs, wherever the repository lies), that a second `dvc repro` does
 nothing, that changing one evaluation parameter re-runs only the stages that depend on it,
 a queued two-experiment `dvc exp` sweep, and a Hydra multirun of two training jobs.
 """
@@ -167,19 +169,17 @@ def test_second_repro_does_nothing(pipeline):
     assert "up to date" in status
 
 
-def test_changing_trial_count_reruns_only_evaluate_validate_and_report(pipeline):
-    repo, _ = pipeline
+def test_changing_trial_count_reruns_only_evaluate_validate_and_report(pipeline, tmp_path):
+    # on a copy, so that the other tests keep the up-to-date repository without a second repro
+    repo = tmp_path / "repo"
+    shutil.copytree(pipeline[0], repo, symlinks=True)
     params = yaml.safe_load((repo / "params.yaml").read_text())
     trials = params["eval"]["tasks"]["table1"]["trials"]
     _run([sys.executable, "-m", "movgrasp.compose", "experiment=ci", f"eval.tasks.table1.trials={trials + 1}"], repo)
-    try:
-        _, output = repro(repo)
-        # the validation trials use the same eval settings on other trial seeds
-        expected = {"report"} | {f"{stage}@{run}" for stage in ("evaluate", "validate") for run in params["runs"]}
-        assert _ran_stages(output) == expected, output
-    finally:
-        _run([sys.executable, "-m", "movgrasp.compose", "experiment=ci"], repo)
-        repro(repo)
+    _, output = repro(repo)
+    # the validation trials use the same eval settings on other trial seeds
+    expected = {"report"} | {f"{stage}@{run}" for stage in ("evaluate", "validate") for run in params["runs"]}
+    assert _ran_stages(output) == expected, output
 
 
 def test_queued_two_experiment_sweep(pipeline):
