@@ -189,6 +189,11 @@ augment:
     - 0
     - 10
     - 20
+    speed_changes: []
+    change_leads_s:
+    - 0.5
+    - 1.0
+    - 1.5
   conventional:
     source: manual
     speed_ratios:

@@ -5,6 +5,8 @@ proposed:            # the proposed method's training data: 3 slow demos -> 27 s
   source: slow       # teach set taught at 50 rpm
   speed_ratios: [1.0, 1.5, 2.0]   # >= 1: keep source steps floor(k * ratio)
   delay_steps: [0, 10, 20]        # > 0 pads the start (later arrival), < 0 trims it
+  speed_changes: []               # this project's extension: [[1.0, 2.0], [2.0, 1.0]] adds sequences whose rate switches (belt steps)
+  change_leads_s: [0.5, 1.0, 1.5] # ... this many belt seconds before the demonstration's grasp (the twin's step_before_arrival_s)
 conventional:        # the conventional method: the manually taught logs, unchanged
   source: manual
   speed_ratios: [1.0]

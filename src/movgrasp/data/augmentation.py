@@ -29,6 +29,16 @@ The rules, for a source of ``T`` steps recorded at ``fps`` (10 Hz):
   otherwise that is an error.
 * **grid** (:func:`augmentation_grid`): the Cartesian product of sources × speed ratios ×
   delays, in that nesting order, each entry recording its source, ratio and delay.
+* **speed change** (:func:`change_indices`; this project's extension, off in the paper
+  config): the rate switches from ``r1`` to ``r2`` within one sequence. Source position
+  ``s`` advances by ``r1`` per output step until it reaches the change step ``c``, then by
+  ``r2``; step ``k`` plays source step ``floor(s_k)``. The object then moves at ``50 r1`` rpm,
+  then at ``50 r2`` rpm, and the demonstrated arm speeds up or slows down with it, as a
+  belt step does (Table I's ``step-50-100``, ``step-100-50``). ``c`` lies ``lead`` seconds of
+  belt time before the demonstration closes the gripper: ``c = g - r1 * lead * fps``, ``g``
+  the source step of the grasp, as the twin places a step ``step_before_arrival_s``
+  before the object arrives. The grid adds sources × changes × leads × delays after the
+  fixed-ratio entries of each source.
 
 All functions are pure numpy and raise :class:`movgrasp.errors.ConfigError` whose
 message names the config key (``key=`` argument) and what is allowed.
@@ -118,6 +128,43 @@ def augment_indices(n_steps: int, speed_ratio: float, delay_steps: int) -> np.nd
     return phase_indices(speed_indices(n_steps, speed_ratio), delay_steps)
 
 
+def change_indices(
+    n_steps: int, ratio_from: float, ratio_to: float, change_step: int, key: str = "speed_changes"
+) -> tuple[np.ndarray, int]:
+    """Source steps of a sequence whose rate switches from ``ratio_from`` to ``ratio_to`` at source step ``change_step``.
+
+    Returns ``(indices, k)``: int64 source steps (while ``< n_steps``) and the first output
+    step played at ``ratio_to``. Positions are exact fractions, so a change from 1 to 2 at
+    ``c`` plays ``..., c - 1, c, c + 2, c + 4, ...``.
+    """
+    r1, r2 = exact_ratio(ratio_from, key), exact_ratio(ratio_to, key)
+    n_steps, change_step = int(n_steps), int(change_step)
+    position, out, switch = Fraction(0), [], None
+    while position < n_steps:
+        out.append(int(position))  # floor of a non-negative fraction
+        if position >= change_step and switch is None:
+            switch = len(out) - 1
+        position += r1 if switch is None else r2
+    if switch is None:
+        switch = len(out)
+    if len(out) < MIN_STEPS:
+        raise ConfigError(f"{key}: the change {float(r1):g} -> {float(r2):g} leaves {len(out)} of {n_steps} steps")
+    return np.asarray(out, dtype=np.int64), switch
+
+
+def change_step(grasp_step: int, ratio_from: float, lead_s: float, fps: float) -> int:
+    """Source step of a change ``lead_s`` seconds of belt time before the grasp at ``grasp_step`` (at least 1)."""
+    return max(int(round(grasp_step - float(ratio_from) * float(lead_s) * float(fps))), 1)
+
+
+def grasp_step(gripper_commands: np.ndarray) -> int:
+    """First step whose gripper command lies past the middle of the log's open-to-closed range (0 if it never closes)."""
+    g = np.asarray(gripper_commands, dtype=np.float64)
+    middle = 0.5 * (float(g[0]) + float(g.min()))
+    closing = np.nonzero(g < middle)[0]
+    return int(closing[0]) if len(closing) and g.min() < g[0] else 0
+
+
 def pad_to_length(
     indices: np.ndarray, length: int, max_crop: int = 0, key: str = "length"
 ) -> tuple[np.ndarray, np.ndarray, int]:
@@ -155,6 +202,8 @@ class GridEntry:
     steps: np.ndarray  # int64 [length] source step played at each output step
     mask: np.ndarray  # bool [length] True on real steps
     cropped_steps: int  # steps a delay pushed past the length and that were dropped
+    speed_ratio_to: float | None = None  # speed changes only: the ratio after the change
+    change_output_step: int | None = None  # speed changes only: first output step at speed_ratio_to (delay included)
 
 
 def check_grid(values: Sequence, key: str, kind: str) -> list:
@@ -183,6 +232,31 @@ def check_spec(speed_ratios: Sequence[float], delay_steps: Sequence[int], key: s
     return ratios, delays
 
 
+def check_changes(
+    speed_changes: Sequence, change_leads_s: Sequence, key: str
+) -> tuple[list[tuple[float, float]], list[float]]:
+    """Validate speed changes (pairs of distinct ratios >= 1) and their leads (distinct seconds > 0)."""
+    if isinstance(speed_changes, (str, bytes)) or not isinstance(speed_changes, Sequence):
+        raise ConfigError(f"{key}.speed_changes: must be a list of [ratio_from, ratio_to] pairs, got {speed_changes!r}")
+    changes = []
+    for pair in speed_changes:
+        if isinstance(pair, (str, bytes)) or not isinstance(pair, Sequence) or len(pair) != 2:
+            raise ConfigError(f"{key}.speed_changes: each entry must be a pair [ratio_from, ratio_to], got {pair!r}")
+        r1, r2 = (exact_ratio(r, f"{key}.speed_changes") for r in pair)
+        if r1 == r2:
+            raise ConfigError(f"{key}.speed_changes: {list(pair)} does not change the speed (use speed_ratios)")
+        if (r1, r2) in [(exact_ratio(a), exact_ratio(b)) for a, b in changes]:
+            raise ConfigError(f"{key}.speed_changes: duplicate entry {list(pair)}")
+        changes.append((float(pair[0]), float(pair[1])))
+    if not changes:
+        return [], []
+    leads = check_grid(change_leads_s, f"{key}.change_leads_s", "leads")
+    for lead in leads:
+        if isinstance(lead, bool) or not isinstance(lead, (int, float)) or not math.isfinite(lead) or lead <= 0:
+            raise ConfigError(f"{key}.change_leads_s: leads must be seconds > 0, got {lead!r}")
+    return changes, [float(lead) for lead in leads]
+
+
 def augmentation_grid(
     source_lengths: Sequence[int],
     speed_ratios: Sequence[float],
@@ -191,12 +265,18 @@ def augmentation_grid(
     crop_delayed_tail: bool = True,
     key: str = "augment",
     length_key: str = "augment.length",
+    speed_changes: Sequence = (),
+    change_leads_s: Sequence[float] = (),
+    grasp_steps: Sequence[int] | None = None,
+    fps: float = 10.0,
 ) -> list[GridEntry]:
     """The Cartesian product sources × ``speed_ratios`` × ``delay_steps`` (paper III-A, IV-B).
 
     ``length`` defaults to the longest source. Entries come in nesting order: source
     major, then ratio, then delay. ``key`` prefixes the config keys named in errors
     (``<key>.speed_ratios``, ``<key>.delay_steps``); ``length_key`` names the length.
+    With ``speed_changes``, each source's fixed-ratio entries are followed by its changes ×
+    ``change_leads_s`` × delays, placed before each source's grasp step (``grasp_steps``).
     """
     lengths = [int(n) for n in source_lengths]
     if not lengths:
@@ -206,18 +286,31 @@ def augmentation_grid(
         length = max(lengths)
     if isinstance(length, bool) or not isinstance(length, (int, np.integer)) or length < MIN_STEPS:
         raise ConfigError(f"{length_key}: must be an integer >= {MIN_STEPS} or null, got {length!r}")
+    changes, leads = check_changes(speed_changes, change_leads_s, key)
+    if changes and (grasp_steps is None or len(grasp_steps) != len(lengths)):
+        raise ConfigError(f"{key}.speed_changes: every source needs its grasp step")
+
+    def entry(s: int, indices: np.ndarray, r: float, d: int, what: str, **change) -> GridEntry:
+        shifted = phase_indices(indices, d, key=f"{key}.delay_steps")
+        max_crop = max(int(d), 0) if crop_delayed_tail else 0
+        try:
+            steps, mask, cropped = pad_to_length(shifted, length, max_crop=max_crop, key=length_key)
+        except ConfigError as exc:
+            raise ConfigError(f"{exc} (sequence: source {s}, {what}, delay {d})") from None
+        return GridEntry(s, float(r), int(d), steps, mask, cropped, **change)
+
     entries = []
     for s, n in enumerate(lengths):
         for r in ratios:
             fast = speed_indices(n, r, key=f"{key}.speed_ratios")
-            for d in delays:
-                shifted = phase_indices(fast, d, key=f"{key}.delay_steps")
-                max_crop = max(int(d), 0) if crop_delayed_tail else 0
-                try:
-                    steps, mask, cropped = pad_to_length(shifted, length, max_crop=max_crop, key=length_key)
-                except ConfigError as exc:
-                    raise ConfigError(f"{exc} (sequence: source {s}, speed ratio {r}, delay {d})") from None
-                entries.append(GridEntry(s, float(r), int(d), steps, mask, cropped))
+            entries.extend(entry(s, fast, r, d, f"speed ratio {r}") for d in delays)
+        for r1, r2 in changes:
+            for lead in leads:
+                c = change_step(grasp_steps[s], r1, lead, fps)
+                indices, k = change_indices(n, r1, r2, c, key=f"{key}.speed_changes")
+                entries.extend(entry(s, indices, r1, d, f"speed change {r1:g} -> {r2:g} {lead:g} s before the grasp",
+                                     speed_ratio_to=float(r2), change_output_step=max(int(k) + int(d), 0))
+                               for d in delays)
     return entries
 
 
@@ -233,6 +326,8 @@ class DatasetSpec:
     source: str
     speed_ratios: tuple[float, ...] = (1.0,)
     delay_steps: tuple[int, ...] = (0,)
+    speed_changes: tuple[tuple[float, float], ...] = ()  # [ratio_from, ratio_to] pairs; () = none (the paper)
+    change_leads_s: tuple[float, ...] = (0.5, 1.0, 1.5)  # belt seconds before the grasp at which a change happens
 
 
 #: The paper's speed-ratio grid (IV-B): 50 rpm demonstrations made 1, 1.5 and 2 times faster (50, 75, 100 rpm).
@@ -283,11 +378,11 @@ def augment_config_from_dict(values: dict) -> AugmentConfig:
             if "source" not in value:
                 raise ConfigError(f"augment.{key}.source: missing (a folder of augment.input_dir, e.g. slow)")
             spec = dict(value)
-            for name in ("speed_ratios", "delay_steps"):
+            for name in ("speed_ratios", "delay_steps", "speed_changes", "change_leads_s"):
                 if name in spec:
                     if not isinstance(spec[name], (list, tuple)):
                         raise ConfigError(f"augment.{key}.{name}: must be a list, got {spec[name]!r}")
-                    spec[name] = tuple(spec[name])
+                    spec[name] = tuple(tuple(v) if isinstance(v, (list, tuple)) else v for v in spec[name])
             kwargs[key] = DatasetSpec(**spec)
         else:
             kwargs[key] = value

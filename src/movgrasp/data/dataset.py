@@ -19,7 +19,10 @@ key              dtype     shape            meaning
 ``delay_steps``  int32     [N]              phase shift in steps (> 0 later, < 0 earlier)
 ``meta``         str (0-d) JSON object      ``name``, ``fps``, ``length``, ``sources``
                                             (``file``, ``steps``, ``frame_offset``, ``meta``),
-                                            ``config``, ``cropped_steps`` [N], ``format``
+                                            ``config``, ``cropped_steps`` [N], ``format``;
+                                            with speed changes also ``speed_changes`` [N]:
+                                            null or ``{to, at_step}`` (``speed_ratio`` is
+                                            then the ratio before the change)
 ===============  ========  ===============  ===============================================
 
 Step t of a sequence is played at ``t / fps`` seconds (the 10 Hz grid). Files never hold
@@ -36,7 +39,7 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
-from movgrasp.data.augmentation import MIN_STEPS, AugmentConfig, DatasetSpec, augmentation_grid, check_spec
+from movgrasp.data.augmentation import MIN_STEPS, AugmentConfig, DatasetSpec, augmentation_grid, check_changes, check_spec, grasp_step
 from movgrasp.data.episode import JOINT_DIM, Episode, check_dtypes, list_episodes, load_arrays_and_meta, member_header, read_episode
 from movgrasp.errors import ConfigError, DataFormatError, UpstreamMissingError
 from movgrasp.io import atomic_path, write_json
@@ -411,11 +414,13 @@ def build_dataset(
     for path, n in zip(sources.files, sources.lengths):
         _check_same(path, n, (), sources.files[0], sources.lengths[0], (), key)
     _check_fps(sources, fps)
+    offsets = sources.offsets
+    grasps = [grasp_step(sources.commands[o:o + n, JOINT_DIM - 1]) for o, n in zip(offsets, sources.lengths)]
     grid = augmentation_grid(
         sources.lengths, spec.speed_ratios, spec.delay_steps, length, crop_delayed_tail,
         key=key, length_key="augment.length",
+        speed_changes=spec.speed_changes, change_leads_s=spec.change_leads_s, grasp_steps=grasps, fps=fps,
     )
-    offsets = sources.offsets
     source = np.array([e.source for e in grid], dtype=np.int32)
     frame_index = (offsets[source][:, None] + np.stack([e.steps for e in grid])).astype(np.int32)
     meta = {
@@ -436,6 +441,12 @@ def build_dataset(
         },
         "cropped_steps": [int(e.cropped_steps) for e in grid],
     }
+    if spec.speed_changes:  # this project's extension; absent from the paper's datasets (their bytes stay as they were)
+        meta["config"]["speed_changes"] = [[float(a), float(b)] for a, b in spec.speed_changes]
+        meta["config"]["change_leads_s"] = [float(x) for x in spec.change_leads_s]
+        meta["speed_changes"] = [
+            None if e.speed_ratio_to is None else {"to": e.speed_ratio_to, "at_step": e.change_output_step} for e in grid
+        ]
     return SequenceDataset(
         frames=sources.frames,
         frame_index=frame_index,
@@ -463,6 +474,7 @@ def check_config(config: AugmentConfig) -> None:
         if not isinstance(spec.source, str) or not spec.source or "/" in spec.source or spec.source.startswith("."):
             raise ConfigError(f"augment.{name}.source: must name a folder of {config.input_dir}, got {spec.source!r}")
         check_spec(spec.speed_ratios, spec.delay_steps, key=f"augment.{name}")
+        check_changes(spec.speed_changes, spec.change_leads_s, key=f"augment.{name}")
 
 
 def build_datasets(config: AugmentConfig) -> dict[str, SequenceDataset]:

@@ -2,7 +2,7 @@
 
 Each augmented sequence is a command trajectory recorded (and then re-timed) for one
 belt speed, lane and release delay. Sent open loop to the twin in exactly that condition
-(``fixed-<source rpm x speed ratio>``, the source log's lane and object, the source's
+(``fixed-<source rpm x speed ratio>``, or the step of a speed-change sequence at its change time, the source log's lane and object, the source's
 release delay plus the sequence's added delay), a sequence that grasps shows the data contain a working
 motion; a policy that only recognised which training sequence it is in and played it
 back would grasp as often. A learned policy is judged against this ceiling on its own
@@ -37,25 +37,34 @@ class ReplaySpec:
     speed_ratio: float
     rpm: float
     delay_steps: int
+    rpm_to: float | None = None  # speed-change sequences: the belt speed after the change ...
+    change_s: float | None = None  # ... from this time of the episode on
+
+    def profile(self) -> BeltProfile:
+        if self.rpm_to is None:
+            return BeltProfile.fixed(self.rpm)
+        return BeltProfile.step(self.rpm, self.rpm_to, at_s=self.change_s)
 
 
 def replay_specs(ds: SequenceDataset) -> list[ReplaySpec]:
     """The condition each sequence of ``ds`` was made for, from its source logs' meta."""
     specs = []
+    changes = ds.meta.get("speed_changes") or [None] * len(ds)
     for i in range(len(ds)):
         source = ds.meta["sources"][int(ds.source[i])]
         meta = source.get("meta", {})
-        ratio = float(ds.speed_ratio[i])
+        ratio, rpm = float(ds.speed_ratio[i]), float(meta.get("belt_rpm", 50.0))
+        change = {} if changes[i] is None else {"rpm_to": rpm * float(changes[i]["to"]),
+                                                "change_s": int(changes[i]["at_step"]) / float(ds.fps)}
         specs.append(ReplaySpec(i, str(source["file"]), str(meta.get("lane", "C")), str(meta.get("object", "red_cylinder")),
-                                ratio, float(meta.get("belt_rpm", 50.0)) * ratio,
-                                int(meta.get("delay_steps", 0)) + int(ds.delay_steps[i])))
+                                ratio, rpm * ratio, int(meta.get("delay_steps", 0)) + int(ds.delay_steps[i]), **change))
     return specs
 
 
 def replay_sequence(env: ConveyorGraspEnv, ds: SequenceDataset, spec: ReplaySpec, seed: int) -> bool:
     """Send sequence ``spec.sequence``'s commands open loop; the env's success at the end."""
     env.reset(seed=int(seed), options={"lane": spec.lane, "object": spec.object,
-                                       "profile": BeltProfile.fixed(spec.rpm),
+                                       "profile": spec.profile(),
                                        "release_delay_steps": spec.delay_steps})
     commands, mask = ds.commands[spec.sequence], ds.mask[spec.sequence]
     steps = env.config.episode_steps
