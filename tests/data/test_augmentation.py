@@ -27,7 +27,10 @@ from movgrasp.data.augmentation import (
     augment_config_from_dict,
     augment_indices,
     augmentation_grid,
+    change_indices,
+    change_step,
     exact_ratio,
+    grasp_step,
     pad_to_length,
     phase_indices,
     speed_indices,
@@ -195,6 +198,103 @@ def test_golden_grid():
         ]
         GOLDEN.write_text("{\n" + ",\n".join(blocks) + "\n}\n")  # one line per sequence: reviewable diffs
     assert payload == json.loads(GOLDEN.read_text())
+
+
+# --- speed changes within a sequence (this project's extension) ------------------------
+
+
+def test_change_from_one_to_two_doubles_the_stride_at_the_change_step():
+    steps, k = change_indices(20, 1.0, 2.0, 5)
+    np.testing.assert_array_equal(steps, [0, 1, 2, 3, 4, 5, 7, 9, 11, 13, 15, 17, 19])
+    assert k == 5  # output step 5 shows source step 5; from there on the belt runs twice as fast
+
+
+def test_change_from_two_to_one_halves_the_stride():
+    steps, k = change_indices(12, 2.0, 1.0, 5)
+    np.testing.assert_array_equal(steps, [0, 2, 4, 6, 7, 8, 9, 10, 11])
+    assert k == 3  # the first position at or past source step 5 is 6
+
+
+def test_change_positions_are_exact_fractions():
+    steps, k = change_indices(12, 1.5, 1.0, 3)
+    np.testing.assert_array_equal(steps, [0, 1, 3, 4, 5, 6, 7, 8, 9, 10, 11])
+    assert k == 2
+    steps, k = change_indices(10, 1.0, 1.5, 100)  # a change after the end never happens
+    np.testing.assert_array_equal(steps, np.arange(10))
+    assert k == 10
+
+
+@given(n=st.integers(10, 200), r1=st.sampled_from([1.0, 1.25, 1.5, 2.0]), r2=st.sampled_from([1.0, 1.5, 2.0, 3.0]),
+       c=st.integers(1, 150))
+@settings(max_examples=60, deadline=None)
+def test_change_is_speed_indices_before_and_after(n, r1, r2, c):
+    steps, k = change_indices(n, r1, r2, c)
+    before = speed_indices(n, r1)
+    np.testing.assert_array_equal(steps[:k], before[:k])  # identical to the fixed ratio up to the change
+    assert (np.diff(steps) >= 0).all() and steps[-1] < n
+    if k < len(steps):
+        start = Fraction(repr(r1)) * k  # exact position at the change
+        expected = [math.floor(start + Fraction(repr(r2)) * j) for j in range(len(steps) - k)]
+        np.testing.assert_array_equal(steps[k:], expected)
+
+
+def test_change_step_lies_lead_belt_seconds_before_the_grasp():
+    assert change_step(32, 1.0, 0.5, 10.0) == 27
+    assert change_step(32, 2.0, 0.5, 10.0) == 22  # at 2x the source runs 2 steps per belt step
+    assert change_step(32, 2.0, 1.5, 10.0) == 2
+    assert change_step(10, 2.0, 1.5, 10.0) == 1  # never before the first step
+
+
+def test_grasp_step_is_the_first_closing_command():
+    gripper = np.r_[np.full(31, 0.017), np.full(20, -0.010), np.full(5, 0.017)]
+    assert grasp_step(gripper) == 31
+    assert grasp_step(np.full(40, 0.017)) == 0  # never closes
+
+
+def test_grid_appends_changes_after_each_sources_fixed_ratios():
+    grid = augmentation_grid([140, 140], (1.0, 2.0), (0, 10), 140, speed_changes=[(1.0, 2.0), (2.0, 1.0)],
+                             change_leads_s=(0.5, 1.5), grasp_steps=[32, 40])
+    assert len(grid) == 2 * (2 * 2 + 2 * 2 * 2)
+    first = grid[:12]
+    assert [(e.speed_ratio, e.speed_ratio_to, e.delay_steps) for e in first] == (
+        [(1.0, None, 0), (1.0, None, 10), (2.0, None, 0), (2.0, None, 10)]
+        + [(r1, r2, d) for r1, r2 in ((1.0, 2.0), (2.0, 1.0)) for _ in (0.5, 1.5) for d in (0, 10)])
+    assert {e.source for e in first} == {0} and {e.source for e in grid[12:]} == {1}
+    e = grid[4]  # source 0, 1 -> 2, 0.5 s before the grasp at step 32: change at source step 27
+    expected, k = change_indices(140, 1.0, 2.0, 27)
+    np.testing.assert_array_equal(e.steps[: e.mask.sum()], expected)
+    assert e.change_output_step == k == 27
+    assert grid[5].change_output_step == 37  # the delay of 10 moves the change with the sequence
+    assert all(e.change_output_step is None for e in grid[:4])
+    # without changes the grid is exactly the paper's
+    plain = augmentation_grid([140, 140], (1.0, 2.0), (0, 10), 140)
+    assert [(e.steps.tolist(), e.mask.tolist()) for e in plain] == [
+        (e.steps.tolist(), e.mask.tolist()) for e in grid if e.speed_ratio_to is None]
+
+
+@pytest.mark.parametrize(
+    ("changes", "leads", "match"),
+    [
+        ([(1.0, 1.0)], (0.5,), r"augment.proposed.speed_changes: \[1.0, 1.0\] does not change the speed"),
+        ([(1.0, 2.0), (1.0, 2.0)], (0.5,), r"augment.proposed.speed_changes: duplicate entry"),
+        ([(1.0,)], (0.5,), r"augment.proposed.speed_changes: each entry must be a pair"),
+        ([(0.5, 1.0)], (0.5,), r"augment.proposed.speed_changes: speed ratio 0.5 < 1"),
+        ("fast", (0.5,), r"augment.proposed.speed_changes: must be a list"),
+        ([(1.0, 2.0)], (0.0,), r"augment.proposed.change_leads_s: leads must be seconds > 0"),
+        ([(1.0, 2.0)], (), r"augment.proposed.change_leads_s: must list at least one"),
+    ],
+)
+def test_bad_speed_changes_name_the_config_key(changes, leads, match):
+    with pytest.raises(ConfigError, match=match):
+        augmentation_grid([140], (1.0,), (0,), 140, key="augment.proposed", speed_changes=changes,
+                          change_leads_s=leads, grasp_steps=[32])
+
+
+def test_speed_changes_from_dict():
+    config = augment_config_from_dict({"proposed": {"source": "slow", "speed_changes": [[1.0, 2.0], [2.0, 1.0]],
+                                                    "change_leads_s": [1.0]}})
+    assert config.proposed.speed_changes == ((1.0, 2.0), (2.0, 1.0))
+    assert config.proposed.change_leads_s == (1.0,)
 
 
 # --- bad input --------------------------------------------------------------------------

@@ -125,6 +125,35 @@ def test_every_frame_and_joint_is_the_source_step_at_the_right_index(raw, tmp_pa
         assert int(ds.mask[i].sum()) == min(d + len(fast), 40)
 
 
+def test_speed_change_sequences_play_the_source_at_the_changed_rate(tmp_path):
+    from movgrasp.data.augmentation import change_indices, change_step
+
+    folder = tmp_path / "raw" / "slow"
+    folder.mkdir(parents=True)
+    for s in range(2):
+        episode = make_episode(60, s)
+        episode.commands[:, 4] = np.where(np.arange(60) < 30 + s, 0.017, -0.010)  # closes at step 30 + s
+        write_episode(folder / f"episode_{s:03d}.npz", episode)
+    write_set(tmp_path / "raw" / "manual", 1, 60)
+    spec = DatasetSpec("slow", (1.0,), (0, 4), speed_changes=((1.0, 2.0), (2.0, 1.0)), change_leads_s=(0.5,))
+    ds = build_datasets(small_config(tmp_path, proposed=spec, length=60))["proposed"]
+    assert len(ds) == 2 * (2 + 2 * 2)
+    changes = ds.meta["speed_changes"]
+    assert ds.meta["config"]["speed_changes"] == [[1.0, 2.0], [2.0, 1.0]]
+    for i in range(len(ds)):
+        s, d = int(ds.source[i]), int(ds.delay_steps[i])
+        if changes[i] is None:
+            continue
+        r1, r2 = float(ds.speed_ratio[i]), changes[i]["to"]
+        steps, k = change_indices(60, r1, r2, change_step(30 + s, r1, 0.5, 10.0))
+        expected = ([0] * d + steps.tolist())[:60]
+        assert [decode(f) for f in ds.images(i)[: len(expected)]] == [(s, t) for t in expected]
+        assert changes[i]["at_step"] == k + d
+    assert sum(c is not None for c in changes) == 8
+    plain = build_datasets(small_config(tmp_path, length=60))["proposed"]
+    assert "speed_changes" not in plain.meta and "speed_changes" not in plain.meta["config"]  # the paper's bytes
+
+
 def test_conventional_is_the_logs_unchanged(raw, tmp_path):
     ds = build_datasets(small_config(tmp_path))["conventional"]
     assert len(ds) == 4 and ds.mask.all()
