@@ -68,8 +68,8 @@ def evaluate_from_config(cfg: DictConfig, operator: Any = None) -> dict[str, Any
     which = raw_eval.pop("checkpoint", "best")
     if which not in CHECKPOINTS:
         raise ConfigError(f"eval.checkpoint: {which!r} (allowed: {', '.join(CHECKPOINTS)})")
-    eval_cfg = eval_config_from_mapping(raw_eval)
     world = WorldConfig.from_dict(c.get("world") or {})
+    eval_cfg = eval_config_from_mapping(raw_eval, world=world)
     paths = c.get("paths") or {}
     for key in ("models", "results"):
         if not isinstance(paths.get(key), str):

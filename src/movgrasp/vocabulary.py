@@ -1,11 +1,13 @@
 """The paper's names and shared facts, defined once: what trials, configs, models and reports share.
 
-Every package imports these from here. This module imports nothing, so the data,
+Every package imports these from here. This module imports only the standard library, so the data,
 robot and analysis packages can use the names without loading MuJoCo, Gymnasium or
 torch (``movgrasp/world/__init__.py`` imports the first two).
 """
 
 from __future__ import annotations
+
+import re
 
 #: Camera frame (rows, columns, RGB channels): the paper's 64x128 images (Sec. IV-A), read by the
 #: twin's camera, the hardware camera, the raw-log format and the models.
@@ -19,6 +21,30 @@ TAUGHT_LANES: tuple[str, ...] = ("A", "C", "E")
 CONDITIONS: tuple[str, ...] = (
     "fixed-50", "fixed-68", "fixed-75", "fixed-88", "fixed-100", "step-50-100", "step-100-50", "random",
 )
+#: A roller speed in a condition name: rpm, at most one decimal, written shortest (65, 67.5; not 65.0 or
+#: 065), so each speed has one spelling and so one trial seed (:func:`movgrasp.rollout.grid.trial_seed`).
+_RPM = r"[1-9][0-9]{0,2}(?:\.[1-9])?"
+_CONDITION = re.compile(rf"(fixed)-({_RPM})|(step)-({_RPM})-({_RPM})")
+
+
+def condition_rpms(name: str) -> tuple[str, tuple[float, ...]] | None:
+    """The kind and roller speeds of a belt condition name, or None for a name that is none.
+
+    ``random`` -> ``("random", ())``; ``fixed-<rpm>`` -> ``("fixed", (rpm,))``; ``step-<a>-<b>``
+    (``a != b``) -> ``("step", (a, b))``, for any speed (:data:`CONDITIONS` are such names). Whether a
+    speed lies in the belt's range is the caller's check (``world.rpm_range``).
+    """
+    if name == "random":
+        return "random", ()
+    match = _CONDITION.fullmatch(name) if isinstance(name, str) else None
+    if match is None:
+        return None
+    if match.group(1):
+        return "fixed", (float(match.group(2)),)
+    rpms = (float(match.group(4)), float(match.group(5)))
+    return ("step", rpms) if rpms[0] != rpms[1] else None
+
+
 #: Evaluation tasks (paper section V), in report order; the index is part of the trial seed.
 TASKS: tuple[str, ...] = ("table1", "disturbance", "untaught-objects", "rolling-ball", "irregular")
 #: Failure labels of a closed-loop trial, as decided by :func:`movgrasp.rollout.labels.label_trial`

@@ -125,7 +125,9 @@ def test_checkpoint_that_does_not_fit_the_world_is_refused(tmp_path, change, mes
     (lambda r: r["tasks"]["table1"].update(trials=0), "eval.tasks.table1.trials"),
     (lambda r: r.update(objects=r["objects"] + ["green_pear"]), "unknown object 'green_pear'"),
     (lambda r: r["tasks"]["table1"].update(lanes=["Z"]), "unknown name 'Z'"),
-    (lambda r: r["tasks"]["table1"].update(conditions=["fixed-60"]), "unknown name 'fixed-60'"),
+    (lambda r: r["tasks"]["table1"].update(conditions=["fixed-60.0"]), "unknown name 'fixed-60.0'"),
+    (lambda r: r["tasks"]["table1"].update(conditions=["fixed-130"]), "fixed-130 is outside world.rpm_range"),
+    (lambda r: r["tasks"]["table1"].update(lanes=[0.3]), "0.3 m is outside the lanes' span world.lanes"),
     (lambda r: r.update(run_tasks=["juggling"]), "unknown name 'juggling'"),
     (lambda r: r.update(max_step_change=[0.1, 0.1]), "max_step_change"),
     (lambda r: r.update(workers=-1), "eval.workers"),
@@ -160,3 +162,29 @@ def test_every_configured_task_resets_the_twin(env, world):
                 assert opts["event"]["to_lane"] != trial.lane
                 assert abs(log.info["object_pos"][-1][1] - world.lanes[opts["event"]["to_lane"]]) < 0.01
     assert seen == {None, "push", "relocate", "roll"}
+
+
+def test_an_off_grid_speed_and_an_off_lane_position_evaluate(tmp_path):
+    """fixed-65 at 0.158 m (between lanes B and C): the trials run and trials.csv names them."""
+    import csv
+
+    raw = small_conf(run_tasks=["table1"])
+    raw["tasks"]["table1"].update(conditions=["fixed-65"], lanes=[0.158, "C"], trials=1, episode_steps=40)
+    result = _evaluate(tmp_path, raw)
+    with open(tmp_path / "out" / "trials.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["condition"], r["lane"], r["positions"]) for r in rows] == [
+        ("fixed-65", "0.158", "untaught"), ("fixed-65", "C", "taught")]
+    assert len({r["trial_seed"] for r in rows}) == 2 and result.metrics["overall"]["trials"] == 2
+
+
+def test_the_twin_starts_an_object_at_a_position_in_metres(env):
+    env.reset(seed=3, options={"lane": 0.158, "profile": "fixed-65"})
+    assert env.lane_y == 0.158 and env.profile.rpms == (65.0,)
+    env.reset(seed=3, options={"lane": "0.158"})
+    assert env.lane_y == 0.158
+    env.reset(seed=3, options={"lane": "C"})
+    assert env.lane_y == env.config.lanes["C"]
+    for bad in (0.3, "F", True):
+        with pytest.raises(ConfigError, match="options.lane: .* is neither a lane"):
+            env.reset(seed=3, options={"lane": bad})

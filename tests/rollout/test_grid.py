@@ -8,6 +8,7 @@ import yaml
 from movgrasp.errors import ConfigError
 from movgrasp.rollout.grid import build_trials, parse_grid, trial_seed
 from movgrasp.vocabulary import CONDITIONS, LANES, TAUGHT_LANES
+from movgrasp.world import WorldConfig
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "eval" / "default.yaml"
 
@@ -19,7 +20,9 @@ def conf():
 
 def grid_from(conf, **changes):
     c = dict(conf, **changes)
-    return parse_grid(c["tasks"], c["run_tasks"], c["objects"], c["seed_base"], c["taught_lanes"])
+    world = WorldConfig()
+    return parse_grid(c["tasks"], c["run_tasks"], c["objects"], c["seed_base"], c["taught_lanes"],
+                      lanes_y=world.lanes, rpm_range=world.rpm_range)
 
 
 def test_default_grid_is_table1_of_the_paper(conf):
@@ -70,7 +73,7 @@ def test_seed_of_a_trial_does_not_depend_on_what_else_is_selected(conf):
     "path, value, message",
     [
         (("run_tasks",), ["table2"], "unknown name 'table2'"),
-        (("tasks", "table1", "conditions"), ["fixed-60"], "eval.tasks.table1.conditions: unknown name 'fixed-60'"),
+        (("tasks", "table1", "conditions"), ["fixed-60.0"], "eval.tasks.table1.conditions: unknown name 'fixed-60.0'"),
         (("tasks", "table1", "lanes"), ["F"], "eval.tasks.table1.lanes: unknown name 'F'"),
         (("tasks", "untaught-objects", "objects"), ["green_pear"], "unknown name 'green_pear'"),
         (("tasks", "table1", "trials"), 0, "eval.tasks.table1.trials: expected an integer >= 1"),

@@ -101,8 +101,16 @@ def _number(value: Any, key: str, positive: bool = True) -> float:
     return float(value)
 
 
-def eval_config_from_mapping(raw: Mapping[str, Any], key: str = "eval") -> EvalConfig:
-    """Parse the composed ``eval`` mapping; unknown keys and bad values name their key."""
+def eval_config_from_mapping(raw: Mapping[str, Any], key: str = "eval", world: Any = None) -> EvalConfig:
+    """Parse the composed ``eval`` mapping; unknown keys and bad values name their key.
+
+    ``world`` (a :class:`movgrasp.world.WorldConfig`; default: its defaults) is the world the trials
+    will run in: its ``lanes`` and ``rpm_range`` bound the positions and speeds a task may list.
+    """
+    if world is None:
+        from movgrasp.world.config import WorldConfig
+
+        world = WorldConfig()
     if not isinstance(raw, Mapping):
         raise ConfigError(f"{key}: expected a mapping, got {raw!r}")
     unknown = sorted(set(raw) - _EVAL_KEYS)
@@ -114,6 +122,8 @@ def eval_config_from_mapping(raw: Mapping[str, Any], key: str = "eval") -> EvalC
         raw.get("objects", ["red_cylinder"]),
         raw.get("seed_base", 100000),
         raw.get("taught_lanes", list(TAUGHT_LANES)),
+        lanes_y=world.lanes,
+        rpm_range=world.rpm_range,
     )
     change = raw.get("max_step_change", list(LoopConfig.max_step_change))
     if isinstance(change, (str, bytes)) or not hasattr(change, "__iter__"):

@@ -13,6 +13,12 @@ Implements the protocol of paper section V:
 * ``rolling-ball`` (V-E): a ball rolled across the belt that bounces off the wall.
 * ``irregular`` (V-F, first limitation): the apple's wobbling path.
 
+Off the paper's grid, a task may list any belt speed within ``world.rpm_range``
+(``fixed-65``, ``step-50-67.5``: :func:`movgrasp.vocabulary.condition_rpms`) and any start
+position across the belt between the outer lanes, as a number in metres beside the lane letters
+(``lanes: [A, C, 0.158]``); such a position is taught when it lies within
+:data:`TAUGHT_TOLERANCE_M` of a taught lane's centre line.
+
 Every trial gets a seed from a stable integer scheme (:func:`trial_seed`) in the
 evaluation range (``seed_base`` = 100000 by default), apart from the teaching seeds
 (0 upward), so no trial repeats a demonstration. Seeds never come from Python's
@@ -25,7 +31,7 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
 from movgrasp.errors import ConfigError
-from movgrasp.vocabulary import CONDITIONS, LANES, TASKS, TAUGHT_LANES
+from movgrasp.vocabulary import CONDITIONS, LANES, TASKS, TAUGHT_LANES, condition_rpms
 
 #: Disturbance and motion events a trial can carry ("none": the object just rides the belt).
 EVENTS: tuple[str, ...] = ("none", "lane_push", "take_off_put_back", "roll")
@@ -33,6 +39,16 @@ EVENTS: tuple[str, ...] = ("none", "lane_push", "take_off_put_back", "roll")
 #: Radices of the seed scheme (see :func:`trial_seed`).
 MAX_TRIALS_PER_CELL = 1000
 MAX_OBJECTS = 20
+#: Seeds of the paper's grid (Table I conditions at lanes A-E) use indices below this; the others above.
+_PAPER_INDICES = 10 * 10 * 10 * MAX_OBJECTS
+#: Position codes: lane letters 0-9, a position in metres 10 + its tenths of a millimetre (below 1 m).
+_POSITION_CODES = 10 + 10**4
+#: A position across the belt is given to a tenth of a millimetre (4 decimals, in metres).
+_POSITION_DECIMALS = 4
+
+#: A start position within this distance [m] of a taught lane's centre line counts as taught: about the
+#: hand-placement scatter of the demonstrations about their lane (``world.start_jitter_m``).
+TAUGHT_TOLERANCE_M = 0.005
 
 
 def condition_group(condition: str) -> str:
@@ -40,26 +56,62 @@ def condition_group(condition: str) -> str:
     return condition.split("-", 1)[0]
 
 
-def positions_of(lane: str, taught_lanes: Sequence[str] = TAUGHT_LANES) -> str:
-    """``taught`` or ``untaught`` for ``lane`` (paper: taught A, C, E)."""
-    return "taught" if lane in taught_lanes else "untaught"
+def positions_of(lane: str, taught_lanes: Sequence[str], taught_y: Sequence[float]) -> str:
+    """``taught`` or ``untaught`` for ``lane`` (paper: taught A, C, E).
+
+    A lane letter is taught when it is one of ``taught_lanes``; a position in metres (its label,
+    e.g. ``"0.158"``) when it lies within :data:`TAUGHT_TOLERANCE_M` of one of ``taught_y``, the
+    taught lanes' centre lines.
+    """
+    if lane in LANES:
+        return "taught" if lane in taught_lanes else "untaught"
+    y = float(lane)
+    return "taught" if any(abs(y - t) <= TAUGHT_TOLERANCE_M + 1e-12 for t in taught_y) else "untaught"
+
+
+def position_label(value: float) -> str:
+    """The ``lane`` label of a start position in metres (``0.158`` -> ``"0.158"``), as trials.csv holds it."""
+    return f"{float(value):.{_POSITION_DECIMALS}f}".rstrip("0").rstrip(".")
+
+
+def _condition_code(condition: str) -> int:
+    # Injective over condition names: Table I's index (0-9), fixed 10 + tenths of rpm, step after those.
+    if condition in CONDITIONS:
+        return CONDITIONS.index(condition)
+    kind, rpms = condition_rpms(condition)
+    tenths = [round(rpm * 10) for rpm in rpms]
+    return 10 + tenths[0] if kind == "fixed" else 10 + 10**4 + tenths[0] * 10**4 + tenths[1]
+
+
+def _position_code(lane: str) -> int:
+    # Injective over lane labels: the letter's index (0-9), a position 10 + tenths of a millimetre.
+    return LANES.index(lane) if lane in LANES else 10 + round(float(lane) * 10**_POSITION_DECIMALS)
 
 
 def trial_seed(seed_base: int, task: str, condition: str, lane: str, object_index: int, trial: int) -> int:
     """The seed of one trial: a mixed-radix integer, the same in every process and run.
 
+    On the paper's grid (a Table I condition at a lane letter)
     ``seed_base + trial + 1000 * (object + 20 * (lane + 10 * (condition + 10 * task)))``
     with each name's index in :mod:`movgrasp.vocabulary`'s ``TASKS``, ``CONDITIONS``, ``LANES`` and the
-    object's index in the configured object catalogue. Selecting a subset of the grid
+    object's index in the configured object catalogue. Off it (any other speed or a position in
+    metres) the index is ``20000 + object + 20 * (task + 10 * (position + 10010 * condition))``
+    with injective codes of the condition (Table I's index, else from its speeds in tenths of
+    rpm) and the position (the letter's index, else 10 + its tenths of a millimetre): above
+    every paper index, so no two trials share a seed. Selecting a subset of the grid
     therefore never changes the seed of a trial that stays in it.
     """
     if not 0 <= trial < MAX_TRIALS_PER_CELL:
         raise ConfigError(f"eval: trial index {trial} out of range (at most {MAX_TRIALS_PER_CELL} trials per cell)")
     if not 0 <= object_index < MAX_OBJECTS:
         raise ConfigError(f"eval.objects: at most {MAX_OBJECTS} objects are supported, got index {object_index}")
-    index = TASKS.index(task) * 10 + CONDITIONS.index(condition)
-    index = index * 10 + LANES.index(lane)
-    index = index * MAX_OBJECTS + object_index
+    if condition in CONDITIONS and lane in LANES:
+        index = TASKS.index(task) * 10 + CONDITIONS.index(condition)
+        index = index * 10 + LANES.index(lane)
+        index = index * MAX_OBJECTS + object_index
+    else:
+        index = _condition_code(condition) * _POSITION_CODES + _position_code(lane)
+        index = _PAPER_INDICES + object_index + MAX_OBJECTS * (TASKS.index(task) + 10 * index)
     return int(seed_base) + trial + MAX_TRIALS_PER_CELL * index
 
 
@@ -116,6 +168,8 @@ class GridConfig:
     #: The object catalogue whose order fixes the seed scheme's object index.
     objects: tuple[str, ...] = ("red_cylinder",)
     taught_lanes: tuple[str, ...] = TAUGHT_LANES
+    #: Centre lines [m] of the taught lanes (from ``world.lanes``): which positions in metres are taught.
+    taught_y: tuple[float, ...] = ()
 
 
 def _names(value: Any, key: str) -> tuple[str, ...]:
@@ -135,14 +189,61 @@ def _check_allowed(names: Iterable[str], allowed: Sequence[str], key: str) -> No
             raise ConfigError(f"{key}: unknown name {name!r} (allowed: {', '.join(allowed)})")
 
 
+def _conditions(value: Any, rpm_range: Sequence[float], key: str) -> tuple[str, ...]:
+    conditions = _names(value, key)
+    low, high = (float(v) for v in rpm_range)
+    for name in conditions:
+        parsed = condition_rpms(name)
+        if parsed is None:
+            raise ConfigError(
+                f"{key}: unknown name {name!r} (allowed: random, fixed-<rpm>, step-<rpm>-<rpm>, e.g. fixed-65, step-50-67.5)"
+            )
+        if any(not low <= rpm <= high for rpm in parsed[1]):
+            raise ConfigError(f"{key}: {name} is outside world.rpm_range [{low:g}, {high:g}]")
+    return conditions
+
+
+def _lanes(value: Any, lanes_y: Mapping[str, float], key: str) -> tuple[str, ...]:
+    # Lane letters as they are; a number is a start position in metres, between the outer lanes.
+    if isinstance(value, str) or not isinstance(value, Iterable):
+        raise ConfigError(f"{key}: expected a list of lane letters or positions in metres, got {value!r}")
+    low, high = min(lanes_y.values()), max(lanes_y.values())
+    labels = []
+    for entry in value:
+        if isinstance(entry, bool) or not isinstance(entry, (str, int, float)):
+            raise ConfigError(f"{key}: expected a lane letter or a position in metres, got {entry!r}")
+        if isinstance(entry, str):
+            _check_allowed([entry], LANES, key)
+            labels.append(entry)
+            continue
+        if not low <= entry <= high:
+            raise ConfigError(f"{key}: {entry!r} m is outside the lanes' span world.lanes [{low:g}, {high:g}] m")
+        if abs(entry * 10**_POSITION_DECIMALS - round(entry * 10**_POSITION_DECIMALS)) > 1e-6:
+            raise ConfigError(f"{key}: {entry!r} m: give a position to {_POSITION_DECIMALS} decimals (0.1 mm) at most")
+        labels.append(position_label(entry))
+    return _names(labels, key)
+
+
 def _positive_int(value: Any, key: str, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ConfigError(f"{key}: expected an integer >= {minimum}, got {value!r}")
     return int(value)
 
 
-def parse_task(name: str, raw: Mapping[str, Any], objects: Sequence[str], prefix: str = "eval.tasks") -> TaskSpec:
-    """Build a :class:`TaskSpec` from its config mapping; every name is checked."""
+def parse_task(
+    name: str,
+    raw: Mapping[str, Any],
+    objects: Sequence[str],
+    *,
+    lanes_y: Mapping[str, float],
+    rpm_range: Sequence[float],
+    prefix: str = "eval.tasks",
+) -> TaskSpec:
+    """Build a :class:`TaskSpec` from its config mapping; every name is checked.
+
+    ``lanes_y`` (``world.lanes``) bounds the positions in metres, ``rpm_range`` (``world.rpm_range``)
+    the speeds of the conditions.
+    """
     key = f"{prefix}.{name}"
     if name not in TASKS:
         raise ConfigError(f"{key}: unknown task {name!r} (allowed: {', '.join(TASKS)})")
@@ -155,10 +256,8 @@ def parse_task(name: str, raw: Mapping[str, Any], objects: Sequence[str], prefix
     missing = sorted({"conditions", "lanes", "objects", "trials"} - set(raw))
     if missing:
         raise ConfigError(f"{key}: missing key(s) {missing}")
-    conditions = _names(raw["conditions"], f"{key}.conditions")
-    _check_allowed(conditions, CONDITIONS, f"{key}.conditions")
-    lanes = _names(raw["lanes"], f"{key}.lanes")
-    _check_allowed(lanes, LANES, f"{key}.lanes")
+    conditions = _conditions(raw["conditions"], rpm_range, f"{key}.conditions")
+    lanes = _lanes(raw["lanes"], lanes_y, f"{key}.lanes")
     task_objects = _names(raw["objects"], f"{key}.objects")
     _check_allowed(task_objects, objects, f"{key}.objects")
     events = _names(raw.get("events", ["none"]), f"{key}.events")
@@ -176,8 +275,15 @@ def parse_grid(
     objects: Sequence[str],
     seed_base: int = 100000,
     taught_lanes: Sequence[str] = TAUGHT_LANES,
+    *,
+    lanes_y: Mapping[str, float],
+    rpm_range: Sequence[float],
 ) -> GridConfig:
-    """Parse ``eval.tasks`` / ``eval.run_tasks`` / ``eval.objects`` into a :class:`GridConfig`."""
+    """Parse ``eval.tasks`` / ``eval.run_tasks`` / ``eval.objects`` into a :class:`GridConfig`.
+
+    ``lanes_y`` and ``rpm_range`` are the world's (``world.lanes``, ``world.rpm_range``): they bound
+    the speeds and positions a task may list and place the taught lanes.
+    """
     catalogue = _names(objects, "eval.objects")
     if len(catalogue) > MAX_OBJECTS:
         raise ConfigError(f"eval.objects: at most {MAX_OBJECTS} objects, got {len(catalogue)}")
@@ -188,14 +294,14 @@ def parse_grid(
     for name in selected:
         if name not in tasks:
             raise ConfigError(f"eval.run_tasks: task {name!r} has no settings under eval.tasks")
-    parsed = {name: parse_task(name, tasks[name], catalogue) for name in tasks}
+    parsed = {name: parse_task(name, tasks[name], catalogue, lanes_y=lanes_y, rpm_range=rpm_range) for name in tasks}
     if isinstance(seed_base, bool) or not isinstance(seed_base, int) or seed_base < 100000:
         raise ConfigError(
             f"eval.seed_base: expected an integer >= 100000 (evaluation seeds stay apart from teaching seeds), got {seed_base!r}"
         )
     taught = _names(taught_lanes, "eval.taught_lanes")
     _check_allowed(taught, LANES, "eval.taught_lanes")
-    return GridConfig(parsed, selected, int(seed_base), catalogue, taught)
+    return GridConfig(parsed, selected, int(seed_base), catalogue, taught, tuple(float(lanes_y[lane]) for lane in taught))
 
 
 def build_trials(grid: GridConfig) -> list[TrialSpec]:
@@ -220,7 +326,7 @@ def build_trials(grid: GridConfig) -> list[TrialSpec]:
                                 trial_seed=trial_seed(grid.seed_base, name, condition, lane, object_index, i),
                                 event=spec.events[i % len(spec.events)],
                                 episode_steps=spec.episode_steps,
-                                positions=positions_of(lane, grid.taught_lanes),
+                                positions=positions_of(lane, grid.taught_lanes, grid.taught_y),
                             )
                         )
     if not trials:
@@ -230,5 +336,6 @@ def build_trials(grid: GridConfig) -> list[TrialSpec]:
 
 __all__ = [
     "EVENTS", "GridConfig", "TaskSpec", "TrialSpec",
-    "build_trials", "condition_group", "parse_grid", "parse_task", "positions_of", "trial_seed",
+    "TAUGHT_TOLERANCE_M", "build_trials", "condition_group", "parse_grid", "parse_task", "position_label",
+    "positions_of", "trial_seed",
 ]

@@ -29,8 +29,8 @@ Success (``info["is_success"]``): over the last ``success_window_s`` (1 s) the o
 between the fingers and lifted at least ``success_height_m`` (3 cm) above its resting
 height on the belt. Reward is 1.0 on steps where that holds, else 0.0.
 
-``reset`` options: ``lane`` (A-E), ``profile`` (a :class:`BeltProfile`, a condition name
-or a mapping for :meth:`BeltProfile.from_dict`), ``object`` (name in
+``reset`` options: ``lane`` (A-E, or a start position across the belt in metres: a number
+or its decimal string), ``profile`` (a :class:`BeltProfile`, a condition name or a mapping for :meth:`BeltProfile.from_dict`), ``object`` (name in
 :data:`~movgrasp.world.objects.OBJECTS`), ``event`` (None or a mapping, below),
 ``release_delay_steps`` (int >= 0: hold the object this many extra steps before release;
 the paper's +10/+20 timing of the manual demonstrations).
@@ -111,7 +111,8 @@ class ConveyorGraspEnv(gym.Env):
         # One control step: n_updates x (belt/event update, substeps_per_update physics steps).
         self._n_updates = self.config.control_substeps // self.config.substeps_per_update
         self._chunk_dt = self.config.substeps_per_update * self.config.physics_dt_s
-        self._reset_state(self.config.default_lane, BeltProfile.from_condition(self.config.default_condition, 0), None, 0.0)
+        default = self.config.default_lane
+        self._reset_state(default, self._lane_y(default), BeltProfile.from_condition(self.config.default_condition, 0), None, 0.0)
 
     # --- model handling --------------------------------------------------------------
     def _load(self, object_name: str) -> None:
@@ -151,8 +152,7 @@ class ConveyorGraspEnv(gym.Env):
         if unknown:
             raise ConfigError(f"reset options: unknown key(s) {unknown}; allowed: {list(OPTION_KEYS)}")
         lane = options.get("lane") or self.config.default_lane
-        if lane not in LANES:
-            raise ConfigError(f"options.lane: unknown lane {lane!r}; allowed: {list(LANES)}")
+        lane_y = self._lane_y(lane)
         object_name = options.get("object") or self.config.default_object
         get_object(object_name)
         profile = self._parse_profile(options.get("profile"), seed)
@@ -165,8 +165,26 @@ class ConveyorGraspEnv(gym.Env):
         jitter = self.np_random.uniform(-1.0, 1.0, size=2) * self.config.start_jitter_m
         release = int(delay) * self.config.control_dt_s + float(self.np_random.uniform(0.0, self.config.release_jitter_s))
         phase = self.np_random.uniform(0.0, 2 * math.pi, size=2)
-        self._reset_state(lane, profile, event, release, jitter, phase)
+        self._reset_state(lane, lane_y, profile, event, release, jitter, phase)
         return self._observe(), self._info()
+
+    def _lane_y(self, lane: Any) -> float:
+        """Across-belt start position [m] of the ``lane`` option: a lane letter's centre line
+        (``world.lanes``), or a position in metres between the outer lanes, given as a number or
+        as its decimal string (the ``lane`` label trials.csv holds for it, e.g. ``"0.158"``)."""
+        lanes = self.config.lanes
+        if lane in lanes:
+            return float(lanes[lane])
+        try:
+            y = float(lane) if not isinstance(lane, bool) else math.nan
+        except (TypeError, ValueError):
+            y = math.nan
+        low, high = min(lanes.values()), max(lanes.values())
+        if not low <= y <= high:
+            raise ConfigError(
+                f"options.lane: {lane!r} is neither a lane {list(LANES)} nor a position in metres within [{low:g}, {high:g}]"
+            )
+        return y
 
     def _parse_profile(self, value: Any, seed: int | None) -> BeltProfile:
         cfg = self.config
@@ -215,11 +233,11 @@ class ConveyorGraspEnv(gym.Env):
                 raise ConfigError(f"options.event.speed_m_s must be > 0, got {v!r}")
         return ev
 
-    def _reset_state(self, lane, profile, event, release_s, jitter=(0.0, 0.0), phase=(0.0, 0.0)) -> None:
+    def _reset_state(self, lane, lane_y, profile, event, release_s, jitter=(0.0, 0.0), phase=(0.0, 0.0)) -> None:
         cfg, m, d = self.config, self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, self._key)
         self.lane = lane
-        self.lane_y = float(cfg.lanes[lane])
+        self.lane_y = lane_y
         start = np.array([cfg.object_start_x_m + jitter[0], self.lane_y + jitter[1], self.object_spec.rest_height + 0.0005])
         d.qpos[self._obj_q : self._obj_q + 3] = start
         d.qpos[self._obj_q + 3 : self._obj_q + 7] = (1, 0, 0, 0)

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from movgrasp.errors import ConfigError
-from movgrasp.vocabulary import CONDITIONS
+from movgrasp.vocabulary import condition_rpms
 
 KINDS = ("fixed", "step", "random", "piecewise")
 UNRESOLVED_S = 1e9  # placeholder change time of a step given relative to the arrival
@@ -29,8 +29,10 @@ UNRESOLVED_S = 1e9  # placeholder change time of a step given relative to the ar
 def _rng(seed: int | np.random.Generator | None, salt: str) -> np.random.Generator:
     if isinstance(seed, np.random.Generator):
         return seed
-    # A stable integer mix (never Python's hash(), which changes per process).
-    return np.random.default_rng([int(seed or 0) & 0xFFFFFFFF, zlib.crc32(salt.encode())])
+    # A stable integer mix (never Python's hash(), which changes per process). A seed of 2**32 or more
+    # (a trial seed of an off-grid speed or position) is mixed whole; smaller ones as always.
+    seed = int(seed or 0)
+    return np.random.default_rng([seed if seed >= 0 else seed & 0xFFFFFFFF, zlib.crc32(salt.encode())])
 
 
 @dataclass(frozen=True)
@@ -122,19 +124,27 @@ class BeltProfile:
         segment_s: tuple[float, float] = (1.0, 3.0),
         step_before_arrival_s: tuple[float, float] = (0.5, 1.5),
     ) -> "BeltProfile":
-        """Build the profile of a Table I condition (``fixed-<rpm>``, ``step-<a>-<b>``, ``random``).
+        """Build the profile of a condition: ``fixed-<rpm>``, ``step-<a>-<b>`` or ``random``.
 
-        Step changes happen a seeded time, uniform in ``step_before_arrival_s``, before the
-        object would reach the robot at the first speed.
+        Any speed within ``rpm_range`` is a condition (Table I's are some:
+        :func:`movgrasp.vocabulary.condition_rpms` has the syntax). Step changes happen a seeded
+        time, uniform in ``step_before_arrival_s``, before the object would reach the robot at
+        the first speed.
         """
-        if not isinstance(name, str) or name not in CONDITIONS:
-            raise ConfigError(f"profile: unknown condition {name!r}; allowed: {list(CONDITIONS)}")
-        parts = name.split("-")
-        if parts[0] == "fixed":
-            return cls.fixed(float(parts[1]), name=name)
-        if parts[0] == "step":
+        parsed = condition_rpms(name)
+        if parsed is None:
+            raise ConfigError(
+                f"profile: unknown condition {name!r}; allowed: random, fixed-<rpm>, step-<rpm>-<rpm> (e.g. fixed-65, step-50-67.5)"
+            )
+        kind, rpms = parsed
+        low, high = rpm_range
+        if any(not low <= rpm <= high for rpm in rpms):
+            raise ConfigError(f"profile: condition {name!r} is outside rpm_range [{low:g}, {high:g}]")
+        if kind == "fixed":
+            return cls.fixed(rpms[0], name=name)
+        if kind == "step":
             lead = float(_rng(seed, "belt-step").uniform(*step_before_arrival_s))
-            return cls.step(float(parts[1]), float(parts[2]), before_arrival_s=round(lead, 6), name=name)
+            return cls.step(rpms[0], rpms[1], before_arrival_s=round(lead, 6), name=name)
         return cls.random(seed, rpm_range=rpm_range, segment_s=segment_s, name=name)
 
     @classmethod
