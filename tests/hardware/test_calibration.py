@@ -145,5 +145,5 @@ def test_home_pose_is_the_twins_keyframe():
 def test_unknown_key_is_named():
     from movgrasp.errors import ConfigError
 
-    with pytest.raises(ConfigError, match=r"robot.camera: .*unexpected keyword argument 'fps'"):
+    with pytest.raises(ConfigError, match=r"robot\.camera: unknown keys \['fps'\]"):
         hardware_config_from_dict({"camera": {"fps": 30}})

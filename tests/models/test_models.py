@@ -108,7 +108,7 @@ def test_feature_velocity_is_for_recurrent_models_only():
 def test_unknown_model_kind_and_keys():
     with pytest.raises(ConfigError, match=r"models.x.kind: 'rnn' is not a model kind"):
         model_config_from_mapping({"kind": "rnn"}, "models.x")
-    with pytest.raises(ConfigError, match=r"models.x.hiden_dim: unknown key"):
+    with pytest.raises(ConfigError, match=r"models\.x: unknown keys \['hiden_dim'\]"):
         model_config_from_mapping({"hiden_dim": 3}, "models.x")
     with pytest.raises(ConfigError, match=r"models.x.encoder.strides"):
         model_config_from_mapping({"encoder": {"channels": [4, 8], "strides": [2]}}, "models.x")

@@ -164,5 +164,5 @@ def test_bad_train_config():
         train_config_from_mapping({"input_mixing": 1.5})
     with pytest.raises(ConfigError, match=r"train.joint_input: 'commands'"):
         train_config_from_mapping({"joint_input": "commands"})
-    with pytest.raises(ConfigError, match=r"train.max_epoch: unknown key"):
+    with pytest.raises(ConfigError, match=r"train: unknown keys \[.max_epoch.\]"):
         train_config_from_mapping({"max_epoch": 3})

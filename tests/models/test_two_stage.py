@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
@@ -107,11 +108,11 @@ def test_free_running_loss_is_reported(datasets_dir, tmp_path):
         ({"pretrain": {"steps": -1}}, "train.pretrain.steps"),
         ({"pretrain": {"freeze": True}}, "train.pretrain.freeze"),
         ({"pretrain": {"lr": 0}}, "train.pretrain.lr"),
-        ({"pretrain": {"shift": 2}}, "train.pretrain.shift"),
+        ({"pretrain": {"shift": 2}}, "train.pretrain: unknown keys ['shift']"),
     ],
 )
 def test_bad_pretrain_config_names_key(values, key):
-    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+    with pytest.raises(ConfigError, match=re.escape(key)):
         train_config_from_mapping(values)
 
 

@@ -27,7 +27,7 @@ def test_unknown_key_augment(tmp_path):
 
 
 def test_unknown_key_teach(tmp_path):
-    _refused(tmp_path, "teach", ["+teach.colour=red"], "teach: unknown key(s) ['colour']")
+    _refused(tmp_path, "teach", ["+teach.colour=red"], "teach: unknown keys ['colour']")
 
 
 def test_wrong_type_augment_length(tmp_path):

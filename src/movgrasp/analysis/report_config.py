@@ -9,6 +9,7 @@ from typing import Any
 from movgrasp.analysis import figures as fig
 from movgrasp.analysis.pca import ProbeConfig
 from movgrasp.analysis.tables import TableConfig
+from movgrasp.configs import config_from_mapping
 from movgrasp.data.augmentation import SPEED_RATIOS
 from movgrasp.errors import ConfigError
 from movgrasp.vocabulary import CONDITIONS, LANES, TAUGHT_LANES
@@ -78,26 +79,8 @@ def check_config(cfg: ReportConfig) -> None:
 # ----------------------------------------------------------------------------- config
 
 
-_SECTIONS = {"tables": TableConfig, "pca": PCAConfig, "probe": ProbeConfig, "figures": fig.FigureConfig}
 #: Keys of the ``report`` group that are set from ``paths``/``runs`` and not in its yaml.
 _FROM_PATHS = {"results_dir": "results", "models_dir": "models", "raw_dir": "raw", "out_dir": "reports"}
-
-
-def _dataclass_from(cls, values: dict, key: str):
-    import dataclasses
-
-    if not isinstance(values, dict):
-        raise ConfigError(f"{key}: must be a mapping, got {type(values).__name__}")
-    allowed = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - set(allowed))
-    if unknown:
-        raise ConfigError(f"{key}: unknown keys {unknown} (allowed: {', '.join(sorted(allowed))})")
-    kwargs = {}
-    for name, value in values.items():
-        if isinstance(value, (list, tuple)):
-            value = list(value)
-        kwargs[name] = value
-    return cls(**kwargs)
 
 
 def report_config_from_dict(values: dict, paths: dict | None = None, runs: Any = None) -> ReportConfig:
@@ -106,23 +89,16 @@ def report_config_from_dict(values: dict, paths: dict | None = None, runs: Any =
     ``report.out_dir`` (null) defaults to ``paths.reports``, or to ``<sweep_dir>/report``
     when a sweep is summarised. Unknown keys are errors naming ``report.<key>``.
     """
-    values = dict(values or {})
+    values = {k: v for k, v in (values or {}).items() if not (k in _FROM_PATHS and v is None)}
     paths = dict(paths or {})
-    kwargs: dict[str, Any] = {}
-    for name, cls in _SECTIONS.items():
-        kwargs[name] = _dataclass_from(cls, dict(values.pop(name, {}) or {}), f"report.{name}")
-    for name, path_key in _FROM_PATHS.items():
-        if values.get(name) is None:
-            values.pop(name, None)
-            if path_key in paths:
-                kwargs[name] = str(paths[path_key])
     if values.get("sweep_dir") and "out_dir" not in values:
-        kwargs["out_dir"] = str(Path(values["sweep_dir"]) / "report")
+        values["out_dir"] = str(Path(values["sweep_dir"]) / "report")
+    for name, path_key in _FROM_PATHS.items():
+        if name not in values and path_key in paths:
+            values[name] = str(paths[path_key])
     if runs:
-        kwargs["runs"] = sorted(runs)
-    cfg = _dataclass_from(ReportConfig, values, "report")
-    for name, value in kwargs.items():
-        setattr(cfg, name, value)
-    if not isinstance(cfg.fps, (int, float)) or cfg.fps <= 0:
+        values["runs"] = sorted(runs)
+    cfg = config_from_mapping(ReportConfig, values, "report")
+    if cfg.fps <= 0:
         raise ConfigError(f"report.fps must be a positive number [Hz], got {cfg.fps!r}")
     return cfg

@@ -53,6 +53,7 @@ from typing import Sequence
 
 import numpy as np
 
+from movgrasp.configs import config_from_mapping
 from movgrasp.errors import ConfigError
 
 #: A sequence needs at least this many real steps to carry a motion (and a next-step target).
@@ -358,32 +359,4 @@ class AugmentConfig:
 
 def augment_config_from_dict(values: dict) -> AugmentConfig:
     """Build :class:`AugmentConfig` from the plain ``augment`` mapping; unknown keys are errors."""
-    import dataclasses
-
-    if not isinstance(values, dict):
-        raise ConfigError(f"augment: must be a mapping, got {type(values).__name__}")
-    allowed = {f.name for f in dataclasses.fields(AugmentConfig)}
-    unknown = sorted(set(values) - allowed)
-    if unknown:
-        raise ConfigError(f"augment: unknown keys {unknown} (allowed: {', '.join(sorted(allowed))})")
-    kwargs = {}
-    spec_fields = {f.name for f in dataclasses.fields(DatasetSpec)}
-    for key, value in values.items():
-        if key in DATASET_NAMES:
-            if not isinstance(value, dict):
-                raise ConfigError(f"augment.{key}: must be a mapping with keys {sorted(spec_fields)}")
-            bad = sorted(set(value) - spec_fields)
-            if bad:
-                raise ConfigError(f"augment.{key}: unknown keys {bad} (allowed: {', '.join(sorted(spec_fields))})")
-            if "source" not in value:
-                raise ConfigError(f"augment.{key}.source: missing (a folder of augment.input_dir, e.g. slow)")
-            spec = dict(value)
-            for name in ("speed_ratios", "delay_steps", "speed_changes", "change_leads_s"):
-                if name in spec:
-                    if not isinstance(spec[name], (list, tuple)):
-                        raise ConfigError(f"augment.{key}.{name}: must be a list, got {spec[name]!r}")
-                    spec[name] = tuple(tuple(v) if isinstance(v, (list, tuple)) else v for v in spec[name])
-            kwargs[key] = DatasetSpec(**spec)
-        else:
-            kwargs[key] = value
-    return AugmentConfig(**kwargs)
+    return config_from_mapping(AugmentConfig, values, "augment")

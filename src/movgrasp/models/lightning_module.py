@@ -27,6 +27,7 @@ import pytorch_lightning as pl
 import torch
 import torch.nn.functional as F
 
+from movgrasp.configs import config_from_mapping
 from movgrasp.data.dataset import SequenceDataset
 from movgrasp.errors import CheckpointError, ConfigError, MovgraspError
 from movgrasp.models.batches import _GatherBatch, key_step_weights, masked_mse
@@ -37,7 +38,7 @@ from movgrasp.models.checkpoint import (
     checkpoint_meta,
     load_checkpoint,
 )
-from movgrasp.models.networks import MIXING_MODES, ModelConfig, build_model, config_from_mapping
+from movgrasp.models.networks import MIXING_MODES, ModelConfig, build_model
 from movgrasp.models.pretrain import PretrainConfig
 
 

@@ -28,14 +28,13 @@ D = state size (``hidden_dim``).
 from __future__ import annotations
 
 import dataclasses
-import types
-import typing
 from dataclasses import dataclass, field
 from typing import Any, Mapping, NamedTuple
 
 import torch
 from torch import nn
 
+from movgrasp.configs import config_from_mapping
 from movgrasp.errors import ConfigError
 from movgrasp.models.encoders import EncoderConfig, build_encoder
 from movgrasp.vocabulary import IMAGE_SHAPE
@@ -123,64 +122,6 @@ class ModelConfig:
 
 
 # --------------------------------------------------------------------------- config parsing
-
-
-def _check_value(value: Any, hint: Any, key: str) -> Any:
-    origin = typing.get_origin(hint)
-    if origin in (typing.Union, types.UnionType):
-        args = typing.get_args(hint)
-        if value is None and type(None) in args:
-            return None
-        inner = [a for a in args if a is not type(None)]
-        errors = []
-        for option in inner:
-            try:
-                return _check_value(value, option, key)
-            except ConfigError as exc:
-                errors.append(str(exc))
-        raise ConfigError(errors[0] if len(errors) == 1 else f"{key}: {value!r} is none of the allowed types")
-    if dataclasses.is_dataclass(hint):
-        return config_from_mapping(hint, value, key)
-    if origin is list:
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{key}: expected a list, got {value!r}")
-        (inner,) = typing.get_args(hint) or (Any,)
-        return [_check_value(v, inner, f"{key}[{i}]") for i, v in enumerate(value)]
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{key}: expected true or false, got {value!r}")
-        return value
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{key}: expected an integer, got {value!r}")
-        return value
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{key}: expected a number, got {value!r}")
-        return float(value)
-    if hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{key}: expected a string, got {value!r}")
-        return value
-    return value
-
-
-def config_from_mapping(cls: type, data: Any, key: str):
-    """Build dataclass ``cls`` from a plain mapping, naming ``key.<field>`` on a bad entry.
-
-    Unknown keys are refused (a typo must not silently fall back to a default).
-    """
-    if isinstance(data, cls):
-        return data
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"{key}: expected a mapping of {cls.__name__} fields, got {data!r}")
-    hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(data) - set(names))
-    if unknown:
-        raise ConfigError(f"{key}.{unknown[0]}: unknown key (allowed: {', '.join(names)})")
-    kwargs = {name: _check_value(value, hints[name], f"{key}.{name}") for name, value in data.items()}
-    return cls(**kwargs)
 
 
 def model_config_from_mapping(data: Any, key: str = "model") -> ModelConfig:

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from movgrasp.configs import config_from_mapping
 from movgrasp.errors import ConfigError
 from movgrasp.robot.hardware_env import HardwareEnvConfig, HardwareGraspEnv, KeyboardOperator, TrialOperator
 
@@ -31,12 +32,7 @@ class HardwareConfig:
 
 
 def _section(cls, raw: dict | None, key: str, **extra):
-    raw = dict(raw or {})
-    raw.update(extra)
-    try:
-        return cls(**raw)
-    except TypeError as exc:
-        raise ConfigError(f"robot.{key}: {exc} (see conf/robot/hardware.yaml for the allowed keys)") from None
+    return config_from_mapping(cls, {**(raw or {}), **extra}, f"robot.{key}")
 
 
 def hardware_config_from_dict(raw: dict) -> HardwareConfig:

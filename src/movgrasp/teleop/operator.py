@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from movgrasp.configs import config_from_mapping
 from movgrasp.errors import ConfigError
 from movgrasp.teleop.ideal import HOME
 from movgrasp.world.kinematics import forward, inverse_down
@@ -101,15 +102,8 @@ class OperatorConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], where: str = "operator") -> "OperatorConfig":
-        values = dict(values)
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(known)}")
-        for f in fields(cls):
-            if f.name in values and f.type in ("int",) and isinstance(values[f.name], float) and values[f.name].is_integer():
-                values[f.name] = int(values[f.name])
-        return cls(**values).validate(where)
+        """Build from the plain ``operator.<name>`` mapping (``where``); unknown keys and wrong types are errors."""
+        return config_from_mapping(cls, values, where).validate(where)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -21,6 +21,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from movgrasp.data.episode import Episode, write_episode
+from movgrasp.configs import config_from_mapping
 from movgrasp.errors import ConfigError, MovgraspError
 from movgrasp.io import atomic_dirs
 from movgrasp.teleop.operator import OperatorConfig, ScriptedOperator
@@ -93,15 +94,8 @@ class TeachConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "TeachConfig":
-        values = dict(values)
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ConfigError(f"teach: unknown key(s) {unknown}; allowed: {sorted(known)}")
-        for key in ("slow_lanes", "manual_lanes", "manual_rpms", "manual_delays"):
-            if key in values:
-                values[key] = list(values[key])
-        return cls(**values).validate()
+        """Build from the plain ``teach`` mapping; unknown keys and wrong types are errors naming the key."""
+        return config_from_mapping(cls, values, "teach").validate()
 
 
 @dataclass(frozen=True)

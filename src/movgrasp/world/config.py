@@ -12,6 +12,7 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from movgrasp.configs import config_from_mapping
 from movgrasp.errors import ConfigError
 from movgrasp.vocabulary import IMAGE_SHAPE, LANES
 
@@ -135,17 +136,7 @@ class WorldConfig:
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> "WorldConfig":
         """Build from a plain mapping (e.g. the composed Hydra ``world`` group); unknown keys are errors."""
-        values = dict(values or {})
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ConfigError(f"world: unknown key(s) {unknown}; allowed: {sorted(known)}")
-        for key in ("step_before_arrival_s", "random_segment_s", "rpm_range"):
-            if key in values:
-                values[key] = _pair(values[key], f"world.{key}")
-        if "lanes" in values:
-            values["lanes"] = {str(k): v for k, v in dict(values["lanes"]).items()}
-        return cls(**values).validate()
+        return config_from_mapping(cls, values or {}, "world").validate()
 
 
 def _pair(value: Any, key: str) -> tuple[float, float]:
