@@ -16,6 +16,7 @@ stages:
       - src/movgrasp/__init__.py
       - src/movgrasp/stage.py
       - src/movgrasp/errors.py
+      - src/movgrasp/configs.py
       - src/movgrasp/io.py
       - src/movgrasp/vocabulary.py
       - src/movgrasp/world/__init__.py
@@ -60,6 +61,7 @@ stages:
       - src/movgrasp/__init__.py
       - src/movgrasp/stage.py
       - src/movgrasp/errors.py
+      - src/movgrasp/configs.py
       - src/movgrasp/io.py
       - src/movgrasp/vocabulary.py
       - src/movgrasp/data
@@ -82,6 +84,7 @@ stages:
       - src/movgrasp/__init__.py
       - src/movgrasp/stage.py
       - src/movgrasp/errors.py
+      - src/movgrasp/configs.py
       - src/movgrasp/io.py
       - src/movgrasp/vocabulary.py
       - src/movgrasp/data
@@ -113,6 +116,7 @@ stages:
         - src/movgrasp/__init__.py
         - src/movgrasp/stage.py
         - src/movgrasp/errors.py
+        - src/movgrasp/configs.py
         - src/movgrasp/io.py
         - src/movgrasp/vocabulary.py
         - src/movgrasp/models
@@ -148,6 +152,7 @@ stages:
         - src/movgrasp/__init__.py
         - src/movgrasp/stage.py
         - src/movgrasp/errors.py
+        - src/movgrasp/configs.py
         - src/movgrasp/io.py
         - src/movgrasp/vocabulary.py
         - src/movgrasp/extras.py
@@ -216,6 +221,7 @@ stages:
       - src/movgrasp/__init__.py
       - src/movgrasp/stage.py
       - src/movgrasp/errors.py
+      - src/movgrasp/configs.py
       - src/movgrasp/io.py
       - src/movgrasp/vocabulary.py
       - src/movgrasp/analysis/__init__.py
