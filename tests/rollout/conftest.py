@@ -106,3 +106,11 @@ def tiny_checkpoint(tmp_path_factory, world):
     finally:
         torch.set_num_threads(threads)
     return root / "proposed-lstm-s0" / "last.ckpt"  # written at the end of every run
+
+
+@pytest.fixture(scope="module")
+def conf():
+    """``conf/eval/default.yaml`` as a plain mapping (``eval_grid.load_eval_conf``)."""
+    from eval_grid import load_eval_conf
+
+    return load_eval_conf()

@@ -1,28 +1,12 @@
 """The evaluation grid parses from conf/eval/default.yaml and seeds trials stably."""
 
-from pathlib import Path
-
 import pytest
-import yaml
 
 from movgrasp.errors import ConfigError
-from movgrasp.rollout.grid import build_trials, parse_grid, trial_seed
+from movgrasp.rollout.grid import build_trials, trial_seed
 from movgrasp.vocabulary import CONDITIONS, LANES, TAUGHT_LANES
-from movgrasp.world import WorldConfig
 
-CONF = Path(__file__).resolve().parents[2] / "conf" / "eval" / "default.yaml"
-
-
-@pytest.fixture(scope="module")
-def conf():
-    return yaml.safe_load(CONF.read_text())
-
-
-def grid_from(conf, **changes):
-    c = dict(conf, **changes)
-    world = WorldConfig()
-    return parse_grid(c["tasks"], c["run_tasks"], c["objects"], c["seed_base"], c["taught_lanes"],
-                      lanes_y=world.lanes, rpm_range=world.rpm_range)
+from eval_grid import grid_from  # tests/rollout is on sys.path (conftest.py)
 
 
 def test_default_grid_is_table1_of_the_paper(conf):

@@ -7,31 +7,15 @@ trials, seeds and belt profiles must stay byte-identical.
 import hashlib
 import json
 import re
-from pathlib import Path
 
 import pytest
-import yaml
 
 from movgrasp.errors import ConfigError
-from movgrasp.rollout.grid import build_trials, parse_grid, trial_seed
+from movgrasp.rollout.grid import build_trials, trial_seed
 from movgrasp.vocabulary import CONDITIONS, LANES, TASKS
-from movgrasp.world import WorldConfig
 from movgrasp.world.profiles import BeltProfile
 
-WORLD = WorldConfig()
-
-CONF = Path(__file__).resolve().parents[2] / "conf" / "eval" / "default.yaml"
-
-
-@pytest.fixture(scope="module")
-def conf():
-    return yaml.safe_load(CONF.read_text())
-
-
-def grid_from(conf, **changes):
-    c = dict(conf, **changes)
-    return parse_grid(c["tasks"], c["run_tasks"], c["objects"], c["seed_base"], c["taught_lanes"],
-                      lanes_y=WORLD.lanes, rpm_range=WORLD.rpm_range)
+from eval_grid import grid_from  # tests/rollout is on sys.path (conftest.py)
 
 
 def test_the_paper_grid_is_unchanged(conf):
