@@ -26,25 +26,14 @@ def replay_from_config(cfg: DictConfig) -> dict[str, Any]:
     from tqdm import tqdm
 
     from movgrasp.data.dataset import load_dataset
-    from movgrasp.errors import ConfigError, UpstreamMissingError
+    from movgrasp.errors import UpstreamMissingError
     from movgrasp.io import write_csv
-    from movgrasp.rollout.open_loop import REPLAY_COLUMNS, replay_dataset
+    from movgrasp.rollout.open_loop import REPLAY_COLUMNS, ReplayConfig, replay_dataset
     from movgrasp.world import WorldConfig
 
     c = OmegaConf.to_container(cfg, resolve=True)
-    values = c.get("replay") or {}
-    unknown = sorted(set(values) - {"datasets", "seed_base", "limit"})
-    if unknown:
-        raise ConfigError(f"replay.{unknown[0]}: unknown key (allowed: datasets, limit, seed_base)")
-    limit = values.get("limit")
-    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
-        raise ConfigError(f"replay.limit: {limit!r} must be null (every sequence) or a positive integer")
-    names = values.get("datasets")
-    if not isinstance(names, list) or not names or not all(isinstance(n, str) and n and "/" not in n for n in names):
-        raise ConfigError(f"replay.datasets: {names!r} must be a non-empty list of dataset names (file stems)")
-    seed_base = values.get("seed_base")
-    if isinstance(seed_base, bool) or not isinstance(seed_base, int) or seed_base < 0:
-        raise ConfigError(f"replay.seed_base: {seed_base!r} must be a non-negative integer")
+    replay = ReplayConfig.from_mapping(c.get("replay") or {})
+    names, seed_base, limit = replay.datasets, replay.seed_base, replay.limit
     paths = c.get("paths") or {}
     world = WorldConfig.from_dict(c.get("world") or {})
     datasets = {}

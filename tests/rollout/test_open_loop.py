@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from movgrasp.data.augmentation import AugmentConfig, DatasetSpec
@@ -37,3 +39,20 @@ def test_fixed_and_speed_change_sequences_get_their_belt(tmp_path):
         profile = s.profile()
         assert profile.kind == "step" and s.change_s == at
         assert (profile.rpm_at(at - 0.05), profile.rpm_at(at + 0.05)) == (50.0, 100.0)
+
+
+def test_replay_config_parses_the_committed_defaults_and_names_bad_keys():
+    import pytest
+    import yaml
+
+    from movgrasp.errors import ConfigError
+    from movgrasp.rollout.open_loop import ReplayConfig
+
+    committed = yaml.safe_load(open(Path(__file__).resolve().parents[2] / "conf/replay/default.yaml"))
+    assert ReplayConfig.from_mapping(committed) == ReplayConfig()
+    assert ReplayConfig.from_mapping({"datasets": ["proposed"], "limit": 2}).datasets == ("proposed",)
+    for bad, key in [({"limt": 1}, "replay: unknown keys"), ({"limit": 0}, "replay.limit"), ({"limit": True}, "replay.limit"),
+                     ({"datasets": []}, "replay.datasets"), ({"datasets": ["a/b"]}, "replay.datasets"),
+                     ({"seed_base": -1}, "replay.seed_base"), ({"seed_base": 1.5}, "replay.seed_base")]:
+        with pytest.raises(ConfigError, match=key):
+            ReplayConfig.from_mapping(bad)

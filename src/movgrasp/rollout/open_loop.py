@@ -16,12 +16,37 @@ the replay is also tried against a start it was not recorded on.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
+
 import numpy as np
 
+from movgrasp.configs import config_from_mapping
 from movgrasp.data.dataset import SequenceDataset
+from movgrasp.errors import ConfigError
 from movgrasp.world import WorldConfig
 from movgrasp.world.env import ConveyorGraspEnv
 from movgrasp.world.profiles import BeltProfile
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """The ``replay`` stage's config (``conf/replay/default.yaml``)."""
+
+    datasets: tuple[str, ...] = ("proposed", "conventional")  # <paths.datasets>/<name>.npz
+    seed_base: int = 300000  # fresh trial seeds: seed_base + sequence
+    limit: int | None = None  # replay only each dataset's first `limit` sequences; None = all
+
+    @classmethod
+    def from_mapping(cls, data: Any, key: str = "replay") -> "ReplayConfig":
+        """Parse and check ``data`` (errors name ``key.<field>``)."""
+        cfg = config_from_mapping(cls, data, key)
+        if cfg.limit is not None and cfg.limit < 1:
+            raise ConfigError(f"{key}.limit: {cfg.limit!r} must be null (every sequence) or a positive integer")
+        if not cfg.datasets or not all(n and "/" not in n for n in cfg.datasets):
+            raise ConfigError(f"{key}.datasets: {list(cfg.datasets)!r} must be a non-empty list of dataset names (file stems)")
+        if cfg.seed_base < 0:
+            raise ConfigError(f"{key}.seed_base: {cfg.seed_base!r} must be a non-negative integer")
+        return cfg
+
 
 #: Columns of the replay table (one row per sequence and seed).
 REPLAY_COLUMNS = ("dataset", "sequence", "source", "lane", "object", "speed_ratio", "rpm", "delay_steps", "seed_kind",
@@ -103,4 +128,4 @@ def replay_dataset(name: str, ds: SequenceDataset, world: WorldConfig, seed_base
     return rows
 
 
-__all__ = ["REPLAY_COLUMNS", "ReplaySpec", "replay_dataset", "replay_sequence", "replay_specs"]
+__all__ = ["REPLAY_COLUMNS", "ReplayConfig", "ReplaySpec", "replay_dataset", "replay_sequence", "replay_specs"]
