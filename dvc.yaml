@@ -214,6 +214,47 @@ stages:
         - results/validation/${key}/metrics.json:
             cache: false
 
+  ceiling:
+    # The ideal controller over the generalisation grid: where the twin itself stops being graspable.
+    cmd: python -m movgrasp.ceiling ${hydra}
+    deps:
+      - src/movgrasp/ceiling.py
+      - src/movgrasp/__init__.py
+      - src/movgrasp/stage.py
+      - src/movgrasp/errors.py
+      - src/movgrasp/configs.py
+      - src/movgrasp/io.py
+      - src/movgrasp/vocabulary.py
+      - src/movgrasp/extras.py
+      - src/movgrasp/rollout
+      - src/movgrasp/analysis/__init__.py
+      - src/movgrasp/analysis/attention.py
+      - src/movgrasp/analysis/rerun.py
+      - src/movgrasp/world/__init__.py
+      - src/movgrasp/world/config.py
+      - src/movgrasp/world/env.py
+      - src/movgrasp/world/kinematics.py
+      - src/movgrasp/world/objects.py
+      - src/movgrasp/world/profiles.py
+      - src/movgrasp/world/assets
+      - src/movgrasp/models
+      - src/movgrasp/data
+      - src/movgrasp/teleop
+      - src/movgrasp/robot/__init__.py
+      - src/movgrasp/robot/base.py
+      - src/movgrasp/robot/mujoco_robot.py
+    params:
+      - ceiling
+      - eval
+      - world
+    outs:
+      - results/ceiling/trials.csv
+      - results/ceiling/videos
+      - results/ceiling/rollouts
+    metrics:
+      - results/ceiling/metrics.json:
+          cache: false
+
   report:
     cmd: python -m movgrasp.report ${hydra}
     deps:
@@ -227,6 +268,7 @@ stages:
       - src/movgrasp/analysis/__init__.py
       - src/movgrasp/analysis/ablations.py
       - src/movgrasp/analysis/fidelity.py
+      - src/movgrasp/analysis/generalisation.py
       - src/movgrasp/analysis/selection.py
       - src/movgrasp/analysis/figures.py
       - src/movgrasp/analysis/pca.py
@@ -254,6 +296,9 @@ stages:
     params:
       - report
       - runs
+      - world.lanes                     # positions in metres of the generalisation maps
+      - teach.slow_rpm                  # x augment.proposed.speed_ratios: the taught speeds marked on them
+      - augment.proposed.speed_ratios
     outs:
       - reports/report.md:
           cache: false
@@ -270,6 +315,10 @@ stages:
       - reports/figures/training_curves.png:
           cache: false
       - reports/figures/filmstrip_100rpm.png:
+          cache: false
+      - reports/figures/generalisation_maps.png:
+          cache: false
+      - reports/figures/generalisation_curves.png:
           cache: false
     metrics:
       - reports/metrics.json:

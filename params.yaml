@@ -78,6 +78,9 @@ world:
   rpm_range:
   - 50.0
   - 100.0
+  rpm_limits:
+  - 20.0
+  - 160.0
   push_speed_m_s: 0.12
   push_force_n: 2.0
   carry_speed_m_s: 0.4
@@ -402,6 +405,7 @@ eval:
   - untaught-objects
   - rolling-ball
   - irregular
+  - generalisation
   objects:
   - red_cylinder
   - red_cylinder_large
@@ -516,12 +520,42 @@ eval:
       - roll
       trials: 10
       episode_steps: 140
+    generalisation:
+      conditions:
+      - fixed-30
+      - fixed-40
+      - fixed-50
+      - fixed-60
+      - fixed-70
+      - fixed-80
+      - fixed-90
+      - fixed-100
+      - fixed-110
+      - fixed-120
+      - fixed-130
+      - fixed-140
+      - fixed-150
+      lanes:
+        from: A
+        to: E
+        count: 9
+      objects:
+      - red_cylinder
+      events:
+      - none
+      trials: 2
+      episode_steps: 140
+      models:
+      - lstm
 replay:
   datasets:
   - proposed
   - conventional
   seed_base: 300000
   limit: null
+ceiling:
+  tasks:
+  - generalisation
 validation:
   seed_base: 200000
   trials: 2
@@ -596,6 +630,9 @@ report:
     max_iter: 50
     seed: 0
     max_silhouette_points: 5000
+  generalisation:
+    task: generalisation
+    threshold: 0.5
   figures:
     dpi: 150
     marker_every: 10

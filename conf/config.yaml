@@ -15,6 +15,7 @@ defaults:
   - trainer: cpu
   - eval: default
   - replay: default
+  - ceiling: default
   - validation: default
   - report: default
   - robot: sim

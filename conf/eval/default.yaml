@@ -4,8 +4,9 @@
 seed_base: 100000
 # Which checkpoint of the run the stage loads from models/<method>-<model>-s<seed>/: best | last.
 checkpoint: best
-# Tasks to run, from `tasks` below (table1, disturbance, untaught-objects, rolling-ball, irregular).
-run_tasks: [table1, disturbance, untaught-objects, rolling-ball, irregular]
+# Tasks to run, from `tasks` below (table1, disturbance, untaught-objects, rolling-ball, irregular, generalisation);
+# a task with `models` runs only for the runs of those model kinds.
+run_tasks: [table1, disturbance, untaught-objects, rolling-ball, irregular, generalisation]
 # Object catalogue; its order fixes each object's index in the trial seed (append only).
 objects: [red_cylinder, red_cylinder_large, red_ball, red_box, red_apple, blue_container, silver_can]
 # Lanes demonstrated in teaching (paper: A, C, E); every other lane is untaught.
@@ -78,3 +79,15 @@ tasks:
     events: [roll]
     trials: 10
     episode_steps: 140
+  # Beyond the paper: success over continuous speed and position, past the taught 50-100 rpm
+  # (within world.rpm_limits). 13 speeds x 9 positions evenly from lane A to lane E (in metres;
+  # taught within 5 mm of A, C, E) x 2 trials = 234 episodes, for the lstm runs only (models) so the
+  # repro stays affordable; the `ceiling` stage runs it with the ideal controller.
+  generalisation:
+    conditions: [fixed-30, fixed-40, fixed-50, fixed-60, fixed-70, fixed-80, fixed-90, fixed-100, fixed-110, fixed-120, fixed-130, fixed-140, fixed-150]
+    lanes: {from: A, to: E, count: 9}
+    objects: [red_cylinder]
+    events: [none]
+    trials: 2
+    episode_steps: 140
+    models: [lstm]

@@ -20,7 +20,7 @@ eval:
   workers: 0               # one process: the test machine runs other jobs beside it
   batch_size: 4
   record_images: true
-  run_tasks: [table1, disturbance, untaught-objects]
+  run_tasks: [table1, disturbance, untaught-objects, generalisation]
   tasks:
     table1:
       conditions: [fixed-50, fixed-100, step-50-100]
@@ -33,6 +33,10 @@ eval:
     untaught-objects:
       lanes: [C]
       objects: [red_ball, silver_can]
+      trials: 1
+    generalisation:        # off-grid speeds (one past the paper's range) at 0.145 (B), 0.1575 (off-lane), 0.17 m (C)
+      conditions: [fixed-65, fixed-130]
+      lanes: {from: B, to: C, count: 3}
       trials: 1
 replay:
   limit: 2                 # 2 sequences per dataset

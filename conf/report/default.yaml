@@ -38,6 +38,9 @@ probe:
   max_iter: 50              # Newton steps (logistic)
   seed: 0                   # shuffling seed (stratified folds, silhouette subsample)
   max_silhouette_points: 5000  # subsample the silhouette above this many points
+generalisation:           # the generalisation task's maps and curves (policies beside the ceiling stage)
+  task: generalisation      # trials task that feeds them
+  threshold: 0.5            # the reading: the rpm range over which success stays >= this
 figures:
   dpi: 150                  # PNG resolution
   marker_every: 10          # PCA plots: a marker every this many steps

@@ -25,7 +25,8 @@ success_window_s: 1.0         # ... and between the fingers for the last 1 s of 
 tipped_angle_deg: 45.0        # an upright object tilted more than this (and not held) is tipped
 step_before_arrival_s: [0.5, 1.5]  # step changes happen a seeded time in this range before arrival
 random_segment_s: [1.0, 3.0]  # random profile: seeded segment durations
-rpm_range: [50.0, 100.0]      # the paper's conveyor speed range
+rpm_range: [50.0, 100.0]      # the paper's conveyor speed range (random profiles draw from it)
+rpm_limits: [20.0, 160.0]     # the twin's extrapolation range: speeds evaluation may ask of the belt (contains rpm_range)
 push_speed_m_s: 0.12          # lane-change push: speed cap of the reaching tool (keeps a can upright)
 push_force_n: 2.0             # lane-change push: force limit, applied at the object's base
 carry_speed_m_s: 0.4          # take-off event: speed of the hand carrying the object

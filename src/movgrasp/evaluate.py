@@ -2,7 +2,7 @@
 
 Reads the checkpoint the ``train`` stage wrote for (method, model, seed),
 ``<paths.models>/<method>-<model>-s<seed>/<eval.checkpoint>.ckpt``, runs the configured
-tasks (``conf/eval/default.yaml``) and writes ``<paths.results>/<method>-<model>-s<seed>/``
+tasks (``conf/eval/default.yaml``; a task listing ``models`` only for runs of those model kinds) and writes ``<paths.results>/<method>-<model>-s<seed>/``
 with ``trials.csv``, ``metrics.json``, ``videos/`` and ``rollouts/``::
 
     python -m movgrasp.evaluate --config-dir . --config-name params hydra.run.dir=. \\
@@ -22,6 +22,7 @@ process, the operator setting up and judging each trial at the terminal; rows ha
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -55,7 +56,7 @@ def evaluate_from_config(cfg: DictConfig, operator: Any = None) -> dict[str, Any
     from movgrasp.errors import ConfigError
     from movgrasp.rollout.eval_config import RunInfo, eval_config_from_mapping
     from movgrasp.rollout.evaluation import evaluate_policy
-    from movgrasp.rollout.grid import build_trials
+    from movgrasp.rollout.grid import build_trials, for_model
     from movgrasp.world import WorldConfig
 
     c = OmegaConf.to_container(cfg, resolve=True)
@@ -75,6 +76,8 @@ def evaluate_from_config(cfg: DictConfig, operator: Any = None) -> dict[str, Any
         if not isinstance(paths.get(key), str):
             raise ConfigError(f"paths.{key}: missing (a folder path)")
     run = RunInfo(method=method, model=model, seed=seed)
+    # Tasks with `models` run only for those model kinds (generalisation: lstm runs).
+    eval_cfg = dataclasses.replace(eval_cfg, grid=for_model(eval_cfg.grid, model, list(c.get("models") or {}) or None))
     backend = (c.get("robot") or {}).get("backend", "sim")
     if backend not in BACKENDS:
         raise ConfigError(f"robot.backend: {backend!r} (allowed: {', '.join(BACKENDS)})")

@@ -32,7 +32,7 @@ def condition_rpms(name: str) -> tuple[str, tuple[float, ...]] | None:
 
     ``random`` -> ``("random", ())``; ``fixed-<rpm>`` -> ``("fixed", (rpm,))``; ``step-<a>-<b>``
     (``a != b``) -> ``("step", (a, b))``, for any speed (:data:`CONDITIONS` are such names). Whether a
-    speed lies in the belt's range is the caller's check (``world.rpm_range``).
+    speed lies in the belt's range is the caller's check (``world.rpm_limits``).
     """
     if name == "random":
         return "random", ()
@@ -46,7 +46,11 @@ def condition_rpms(name: str) -> tuple[str, tuple[float, ...]] | None:
 
 
 #: Evaluation tasks (paper section V), in report order; the index is part of the trial seed.
-TASKS: tuple[str, ...] = ("table1", "disturbance", "untaught-objects", "rolling-ball", "irregular")
+TASKS: tuple[str, ...] = ("table1", "disturbance", "untaught-objects", "rolling-ball", "irregular", "generalisation")
+#: The ``ceiling`` stage's folder under ``paths.results`` (written by :mod:`movgrasp.ceiling`, read by the
+#: report), and the ``method`` and ``model`` of its trials: the twin's ideal ground-truth controller.
+CEILING_DIR = "ceiling"
+IDEAL = "ideal"
 #: Failure labels of a closed-loop trial, as decided by :func:`movgrasp.rollout.labels.label_trial`
 #: (the meaning of each is tabled there); a successful trial carries "".
 FAILURE_LABELS: tuple[str, ...] = ("early", "late", "no_reach", "dropped", "knocked", "nan_action")

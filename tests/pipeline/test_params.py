@@ -31,13 +31,13 @@ def test_every_experiment_composes_with_runs(experiment):
 
 
 def test_dvc_yaml_stages_match_runs():
-    """Every run becomes one train, one evaluate and one validate stage, chained into report."""
+    """Every run becomes one train, one evaluate and one validate stage, chained into report (beside the ceiling)."""
     cfg = yaml.safe_load((ROOT / "params.yaml").read_text())
     out = subprocess.run(
         [str(Path(sys.executable).with_name("dvc")), "stage", "list", "--name-only"],
         cwd=ROOT, capture_output=True, text=True, check=True,
     ).stdout.split()
-    expected = {"teach", "augment", "replay", "report"}
+    expected = {"teach", "augment", "replay", "ceiling", "report"}
     expected |= {f"{stage}@{name}" for stage in ("train", "evaluate", "validate") for name in cfg["runs"]}
     assert set(out) == expected
 

@@ -92,7 +92,7 @@ def test_every_declared_output_exists_and_is_well_formed(pipeline):
     params = yaml.safe_load((repo / "params.yaml").read_text())
     lock = yaml.safe_load((repo / "dvc.lock").read_text())
     runs = params["runs"]
-    assert set(lock["stages"]) == {"teach", "augment", "replay", "report"} | {
+    assert set(lock["stages"]) == {"teach", "augment", "replay", "ceiling", "report"} | {
         f"{s}@{r}" for s in ("train", "evaluate", "validate") for r in runs}
     for name, stage in lock["stages"].items():
         for out in stage.get("outs", []):
@@ -108,6 +108,12 @@ def test_every_declared_output_exists_and_is_well_formed(pipeline):
         assert metrics["epochs"] == params["train"]["max_epochs"]
         trials = pd.read_csv(repo / "results" / run / "trials.csv")
         assert len(trials) > 0 and set(trials["success"]) <= {0, 1}
+        # the generalisation task (models: [lstm]) runs for the lstm runs only
+        assert ("generalisation" in set(trials["task"])) == (runs[run]["model"] == "lstm"), run
+    # the ceiling: the ideal controller on the same generalisation grid, in the report beside the policies
+    ceiling = pd.read_csv(repo / "results/ceiling/trials.csv")
+    assert set(ceiling["task"]) == {"generalisation"} and set(ceiling["method"]) == {"ideal"}
+    assert "## Beyond Table I" in (repo / "reports/report.md").read_text()
     # the replay ceiling: the first sequences of each dataset, teaching and fresh seeds, in the report
     replay = pd.read_csv(repo / "results/replay/replay.csv")
     assert len(replay) == 2 * 2 * len(params["replay"]["datasets"]) and set(replay["seed_kind"]) == {"teaching", "fresh"}
@@ -169,7 +175,7 @@ def test_second_repro_does_nothing(pipeline):
     assert "up to date" in status
 
 
-def test_changing_trial_count_reruns_only_evaluate_validate_and_report(pipeline, tmp_path):
+def test_changing_trial_count_reruns_only_evaluate_validate_ceiling_and_report(pipeline, tmp_path):
     # on a copy, so that the other tests keep the up-to-date repository without a second repro
     repo = tmp_path / "repo"
     shutil.copytree(pipeline[0], repo, symlinks=True)
@@ -177,8 +183,8 @@ def test_changing_trial_count_reruns_only_evaluate_validate_and_report(pipeline,
     trials = params["eval"]["tasks"]["table1"]["trials"]
     _run([sys.executable, "-m", "movgrasp.compose", "experiment=ci", f"eval.tasks.table1.trials={trials + 1}"], repo)
     _, output = repro(repo)
-    # the validation trials use the same eval settings on other trial seeds
-    expected = {"report"} | {f"{stage}@{run}" for stage in ("evaluate", "validate") for run in params["runs"]}
+    # the validation trials use the same eval settings on other trial seeds; the ceiling reads eval too
+    expected = {"report", "ceiling"} | {f"{stage}@{run}" for stage in ("evaluate", "validate") for run in params["runs"]}
     assert _ran_stages(output) == expected, output
 
 

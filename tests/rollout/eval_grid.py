@@ -26,4 +26,4 @@ def grid_from(conf: dict[str, Any], **changes: Any) -> GridConfig:
     c = dict(conf, **changes)
     world = WorldConfig()
     return parse_grid(c["tasks"], c["run_tasks"], c["objects"], c["seed_base"], c["taught_lanes"],
-                      lanes_y=world.lanes, rpm_range=world.rpm_range)
+                      lanes_y=world.lanes, rpm_limits=world.rpm_limits)

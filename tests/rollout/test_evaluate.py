@@ -126,7 +126,7 @@ def test_checkpoint_that_does_not_fit_the_world_is_refused(tmp_path, change, mes
     (lambda r: r.update(objects=r["objects"] + ["green_pear"]), "unknown object 'green_pear'"),
     (lambda r: r["tasks"]["table1"].update(lanes=["Z"]), "unknown name 'Z'"),
     (lambda r: r["tasks"]["table1"].update(conditions=["fixed-60.0"]), "unknown name 'fixed-60.0'"),
-    (lambda r: r["tasks"]["table1"].update(conditions=["fixed-130"]), "fixed-130 is outside world.rpm_range"),
+    (lambda r: r["tasks"]["table1"].update(conditions=["fixed-170"]), "fixed-170 is outside world.rpm_limits"),
     (lambda r: r["tasks"]["table1"].update(lanes=[0.3]), "0.3 m is outside the lanes' span world.lanes"),
     (lambda r: r.update(run_tasks=["juggling"]), "unknown name 'juggling'"),
     (lambda r: r.update(max_step_change=[0.1, 0.1]), "max_step_change"),

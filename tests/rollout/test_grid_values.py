@@ -18,8 +18,13 @@ from movgrasp.world.profiles import BeltProfile
 from eval_grid import grid_from  # tests/rollout is on sys.path (conftest.py)
 
 
+def paper_grid(conf):
+    """The paper's tasks of the configured grid (``generalisation``, beyond the paper, left out)."""
+    return grid_from(conf, run_tasks=[t for t in conf["run_tasks"] if t != "generalisation"])
+
+
 def test_the_paper_grid_is_unchanged(conf):
-    trials = build_trials(grid_from(conf))
+    trials = build_trials(paper_grid(conf))
     text = "\n".join(",".join(str(v) for v in t.to_dict().values()) for t in trials)
     assert len(trials) == 1020
     assert hashlib.sha256(text.encode()).hexdigest() == "2de454bdbdde99f875a6feeb5e26a150630e16acd3fcafa314eff4a394d980ca"
@@ -48,8 +53,8 @@ def test_any_speed_and_position_in_range_parse(conf):
 
 
 @pytest.mark.parametrize("task, message", [
-    ({"conditions": ["fixed-130"]}, "eval.tasks.table1.conditions: fixed-130 is outside world.rpm_range [50, 100]"),
-    ({"conditions": ["step-40-80"]}, "eval.tasks.table1.conditions: step-40-80 is outside world.rpm_range"),
+    ({"conditions": ["fixed-170"]}, "eval.tasks.table1.conditions: fixed-170 is outside world.rpm_limits [20, 160]"),
+    ({"conditions": ["step-10-80"]}, "eval.tasks.table1.conditions: step-10-80 is outside world.rpm_limits"),
     ({"conditions": ["fixed-65.0"]}, "eval.tasks.table1.conditions: unknown name 'fixed-65.0'"),
     ({"conditions": ["step-60-60"]}, "eval.tasks.table1.conditions: unknown name 'step-60-60'"),
     ({"conditions": ["piecewise"]}, "eval.tasks.table1.conditions: unknown name 'piecewise'"),
@@ -82,7 +87,7 @@ def test_taught_is_decided_by_distance_to_a_taught_lane(conf):
 
 
 def test_new_seeds_stay_apart_from_the_paper_grid_and_from_each_other(conf):
-    paper = {t.trial_seed for t in build_trials(grid_from(conf))}
+    paper = {t.trial_seed for t in build_trials(paper_grid(conf))}
     # Every seed the paper scheme can give (any task, Table I condition, lane letter, object, trial).
     paper_max = max(trial_seed(100000, task, c, lane, 19, 999) for task in TASKS for c in CONDITIONS for lane in LANES)
     conditions = ["fixed-50", "fixed-65", "fixed-65.5", "fixed-100", "step-50-100", "step-100-50", "step-50-67.5",
@@ -106,7 +111,7 @@ def test_new_seeds_stay_apart_from_the_paper_grid_and_from_each_other(conf):
 
 
 def test_a_trial_keeps_its_seed_when_new_values_join_the_grid(conf):
-    paper = {t.key: t.trial_seed for t in build_trials(grid_from(conf))}
+    paper = {t.key: t.trial_seed for t in build_trials(paper_grid(conf))}
     mixed = build_trials(_table1(conf, conditions=["fixed-65", "fixed-68"], lanes=["B", 0.158]))
     assert [paper[t.key] for t in mixed if t.key in paper] == [t.trial_seed for t in mixed if t.key in paper]
     assert len([t for t in mixed if t.key in paper]) == 20

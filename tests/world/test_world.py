@@ -198,7 +198,7 @@ def test_success_needs_lift_between_fingers(env):
     [
         ({"lane": "F"}, "lane"),
         ({"object": "teapot"}, "object"),
-        ({"profile": "fixed-120"}, "profile"),
+        ({"profile": "fixed-170"}, "profile"),  # past world.rpm_limits
         ({"profile": {"kind": "fixed", "rpm": 0}}, "rpm"),
         ({"profile": {"kind": "fixed", "rpm": -50}}, "rpm"),
         ({"profile": {"kind": "warp", "rpm": 50}}, "kind"),

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from movgrasp.analysis import figures as fig
+from movgrasp.analysis.generalisation import GeneralisationConfig
 from movgrasp.analysis.pca import ProbeConfig
 from movgrasp.analysis.tables import TableConfig
 from movgrasp.configs import config_from_mapping
@@ -53,6 +54,10 @@ class ReportConfig:
     pca: PCAConfig = field(default_factory=PCAConfig)
     probe: ProbeConfig = field(default_factory=ProbeConfig)
     figures: fig.FigureConfig = field(default_factory=fig.FigureConfig)
+    generalisation: GeneralisationConfig = field(default_factory=GeneralisationConfig)
+    # Set by the stage from the composed config, not in report's yaml (one home each):
+    lanes_y: dict[str, float] = field(default_factory=dict)   # world.lanes: centre line [m] of each lane
+    taught_rpms: list[float] = field(default_factory=list)    # teach.slow_rpm x augment.proposed.speed_ratios
 
 
 def check_config(cfg: ReportConfig) -> None:
@@ -72,6 +77,7 @@ def check_config(cfg: ReportConfig) -> None:
         raise ConfigError(f"report.pca.n_components must be >= 1, got {cfg.pca.n_components}")
     if cfg.figures.filmstrip_frames < 1:
         raise ConfigError(f"report.figures.filmstrip_frames must be >= 1, got {cfg.figures.filmstrip_frames}")
+    cfg.generalisation.validate()
     if cfg.probe.cv not in ("grouped", "stratified"):
         raise ConfigError(f"report.probe.cv must be 'grouped' or 'stratified', got {cfg.probe.cv!r}")
 
@@ -83,8 +89,15 @@ def check_config(cfg: ReportConfig) -> None:
 _FROM_PATHS = {"results_dir": "results", "models_dir": "models", "raw_dir": "raw", "out_dir": "reports"}
 
 
-def report_config_from_dict(values: dict, paths: dict | None = None, runs: Any = None) -> ReportConfig:
+def report_config_from_dict(
+    values: dict, paths: dict | None = None, runs: Any = None,
+    lanes_y: dict | None = None, taught_rpms: Any = None,
+) -> ReportConfig:
     """Build :class:`ReportConfig` from the ``report`` mapping, ``paths`` and the ``runs`` catalogue.
+
+    ``lanes_y`` (``world.lanes``) places positions in metres; ``taught_rpms`` are the speeds the
+    training data stands for (``teach.slow_rpm`` x ``augment.proposed.speed_ratios``), outlined on
+    the generalisation maps.
 
     ``report.out_dir`` (null) defaults to ``paths.reports``, or to ``<sweep_dir>/report``
     when a sweep is summarised. Unknown keys are errors naming ``report.<key>``.
@@ -98,6 +111,11 @@ def report_config_from_dict(values: dict, paths: dict | None = None, runs: Any =
             values[name] = str(paths[path_key])
     if runs:
         values["runs"] = sorted(runs)
+    for key, given in (("lanes_y", lanes_y), ("taught_rpms", taught_rpms)):
+        if key in values:
+            raise ConfigError(f"report.{key}: set from the composed config, not under report")
+        if given is not None:
+            values[key] = dict(given) if key == "lanes_y" else [float(v) for v in given]
     cfg = config_from_mapping(ReportConfig, values, "report")
     if cfg.fps <= 0:
         raise ConfigError(f"report.fps must be a positive number [Hz], got {cfg.fps!r}")

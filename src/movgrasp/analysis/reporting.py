@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from movgrasp.analysis import figures as fig
+from movgrasp.analysis import generalisation as gen
 from movgrasp.analysis.ablations import ablations_markdown, build_ablations, configuration_of, job_overrides
 from movgrasp.analysis.choices import departures_markdown, design_departures
 from movgrasp.analysis.fidelity import fidelity_markdown, replay_summary, run_training_metrics, training_condition_table
@@ -48,10 +49,10 @@ from movgrasp.analysis.tables import (
     table1_latex,
     table1_markdown,
 )
-from movgrasp.analysis.trials import find_trials, has_collisions, read_trials_files
+from movgrasp.analysis.trials import find_trials, has_collisions, read_trials, read_trials_files
 from movgrasp.errors import DataFormatError, UpstreamMissingError
 from movgrasp.io import write_csv, write_json, write_text
-from movgrasp.vocabulary import run_name
+from movgrasp.vocabulary import CEILING_DIR, run_name
 
 
 #: Files the stage writes, relative to the output folder (the DVC outs of ``report``).
@@ -66,6 +67,8 @@ OUTPUTS: tuple[str, ...] = (
     "tables/selection.csv", "tables/table1_selected.csv", "tables/table1_selected.md",
     "figures/pca_lstm.png", "figures/pca_ffn.png", "figures/probe_accuracy.png",
     "figures/success_heatmap.png", "figures/training_curves.png", "figures/filmstrip_100rpm.png",
+    "tables/generalisation_cells.csv", "tables/generalisation_curves.csv", "tables/generalisation.md",
+    "figures/generalisation_maps.png", "figures/generalisation_curves.png",
 )
 SWEEP_OUTPUTS: tuple[str, ...] = ("tables/sweep_summary.csv", "tables/sweep_summary.md", "tables/ablations.csv", "tables/ablations.md")
 
@@ -81,7 +84,7 @@ def locate_trials(cfg: ReportConfig) -> list[Path]:
         return [results / run / "trials.csv" for run in cfg.runs]
     if not results.is_dir():
         raise UpstreamMissingError(str(results), "evaluate")
-    found = sorted(results.glob("*/trials.csv"))
+    found = sorted(p for p in results.glob("*/trials.csv") if p.parent.name != CEILING_DIR)  # the ceiling is no run
     if not found:
         raise UpstreamMissingError(str(results / "<run>" / "trials.csv"), "evaluate")
     return found
@@ -207,7 +210,8 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
     fc = cfg.figures
     notes: list[str] = []
     files = locate_trials(cfg)
-    trials = read_trials_files(files, cfg.taught_lanes, allow_duplicates=bool(cfg.sweep_dir))
+    lanes_y = cfg.lanes_y or None
+    trials = read_trials_files(files, cfg.taught_lanes, allow_duplicates=bool(cfg.sweep_dir), lanes_y=lanes_y)
     pooled_ok = not has_collisions(trials)
     written: list[str] = []
 
@@ -244,7 +248,8 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
     fidelity = fidelity_markdown(replay, conditions, training)
     write_text(out("tables/fidelity.md"), fidelity)
     validation_files = [] if cfg.sweep_dir else sorted((Path(cfg.results_dir) / "validation").glob("*/trials.csv"))
-    selection = select_seeds(read_trials_files(validation_files, cfg.taught_lanes) if validation_files else pd.DataFrame())
+    selection = select_seeds(read_trials_files(validation_files, cfg.taught_lanes, lanes_y=lanes_y)
+                             if validation_files else pd.DataFrame())
     write_csv(out("tables/selection.csv"), selection)
     selected = build_table1(selected_trials(table_trials, selection), tc) if not selection.empty else table.iloc[0:0]
     write_csv(out("tables/table1_selected.csv"), selected)
@@ -267,6 +272,8 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
         fig.plot_success_heatmaps(grids, cfg.lanes, tc.conditions, cfg.taught_lanes, out("figures/success_heatmap.png"), fc)
     else:
         fig.plot_placeholder(out("figures/success_heatmap.png"), "no Table I trials to show", fc)
+
+    generalisation = _generalisation(cfg, table_trials, out)
 
     curves = {}
     for method, model, seed in sorted(set(zip(trials["method"], trials["model"], trials["seed"]))):
@@ -315,12 +322,36 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
 
     write_json(out("metrics.json"), _metrics(table, states_table))
     choices = "" if cfg.sweep_dir or not cfg.design_file else departures_markdown(design_departures(cfg.design_file), cfg.design_file)
-    md = _report_markdown(cfg, files, trials, table, per_seed, robustness, states_table, notes, pooled_ok, fidelity, chosen, choices)
+    md = _report_markdown(cfg, files, trials, table, per_seed, robustness, states_table, notes, pooled_ok, fidelity, chosen, choices,
+                          generalisation)
     write_text(out("report.md"), md)
     return written, notes
 
 
-def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, notes, pooled_ok, fidelity, chosen, choices) -> str:
+def _generalisation(cfg: ReportConfig, trials: pd.DataFrame, out) -> str:
+    """The generalisation task's tables and figures (policies beside the ceiling); returns its markdown."""
+    gc = cfg.generalisation
+    ceiling_file = Path(cfg.results_dir) / CEILING_DIR / "trials.csv"
+    ceiling = read_trials(ceiling_file, cfg.taught_lanes, cfg.lanes_y or None) if ceiling_file.is_file() and not cfg.sweep_dir else None
+    rows = gen.task_trials(trials, gc.task, cfg.lanes_y, ceiling)
+    cells = gen.cell_table(rows, cfg.tables.primary_model)
+    curves = gen.curve_table(rows, cfg.tables.confidence, cfg.tables.primary_model)
+    write_csv(out("tables/generalisation_cells.csv"), cells)
+    write_csv(out("tables/generalisation_curves.csv"), curves)
+    text = gen.markdown(cells, curves, gc, cfg.taught_rpms)
+    write_text(out("tables/generalisation.md"), text)
+    if cells.empty:
+        for rel in ("figures/generalisation_maps.png", "figures/generalisation_curves.png"):
+            fig.plot_placeholder(out(rel), f"no trials of task '{gc.task}'", cfg.figures)
+    else:
+        gen.plot_maps(cells, cfg.taught_rpms, out("figures/generalisation_maps.png"), cfg.figures.dpi)
+        gen.plot_curves(curves, cfg.taught_rpms, gc.threshold, cfg.tables.confidence,
+                        out("figures/generalisation_curves.png"), cfg.figures.dpi)
+    return text
+
+
+def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, notes, pooled_ok, fidelity, chosen, choices,
+                     generalisation="") -> str:
     tc = cfg.tables
     sources = cfg.sweep_dir or cfg.results_dir
     backends = ", ".join(sorted(trials["backend"].unique()))
@@ -354,6 +385,14 @@ def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, no
               chosen,
               "## Imitation fidelity: the data's ceiling and the training conditions", "", fidelity,
               "## Robustness tasks (paper V-C to V-F)", "", robustness_markdown(robustness, tc),
+              "## Beyond Table I: success over continuous speed and position", "",
+              f"Task `{cfg.generalisation.task}`: fixed belt speeds × start positions across the belt (seeds pooled), "
+              "beside the twin's ideal controller (the `ceiling` stage: ground truth, no camera). Outlined cells: a taught "
+              f"lane at a taught speed ({', '.join(f'{r:g}' for r in cfg.taught_rpms)} rpm). Reading: the rpm range over which "
+              f"success stays ≥ {100 * cfg.generalisation.threshold:.0f} %, at taught and at untaught positions.", "",
+              generalisation,
+              "![Success over belt speed and start position](figures/generalisation_maps.png)", "",
+              "![Success against belt speed, taught and untaught positions](figures/generalisation_curves.png)", "",
               "## Internal representation (paper V-B, Fig. 5; V-F, Fig. 7)", "",
               "![PCA of the recurrent state](figures/pca_lstm.png)", "",
               "![PCA of the feed-forward named layer](figures/pca_ffn.png)", "",

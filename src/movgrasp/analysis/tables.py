@@ -21,7 +21,8 @@ TABLE1_COLUMNS: tuple[str, ...] = (
     "row", "method", "model", "positions", "condition", "successes", "trials",
     "success_rate", "ci_low", "ci_high", "paper_success_rate",
 )
-ROBUSTNESS_TASKS: tuple[str, ...] = tuple(t for t in TASKS if t != "table1")
+#: Sections V-C to V-F; ``generalisation`` (beyond the paper) has its own section (:mod:`movgrasp.analysis.generalisation`).
+ROBUSTNESS_TASKS: tuple[str, ...] = tuple(t for t in TASKS if t not in ("table1", "generalisation"))
 
 #: Paper Table I, success rate (0-1) per (method, positions) and condition. The paper
 #: ran only the LSTM, so these cells belong to the ``primary_model`` rows (a)-(d).

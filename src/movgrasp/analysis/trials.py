@@ -12,17 +12,20 @@ import io
 import math
 import re
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, Mapping, Sequence
 
 import pandas as pd
 
 from movgrasp.errors import DataFormatError, UpstreamMissingError
+from movgrasp.rollout.grid import TAUGHT_TOLERANCE_M, position_label, positions_of
 from movgrasp.vocabulary import CONDITIONS, FAILURE_LABELS, LANES, TASKS, TAUGHT_LANES, TRIAL_COLUMNS
 
 POSITIONS: tuple[str, ...] = ("taught", "untaught")
 BACKENDS: tuple[str, ...] = ("sim", "hardware")
 _CONDITION = re.compile(r"^(fixed-\d+(\.\d+)?|step-\d+(\.\d+)?-\d+(\.\d+)?|random)$")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+#: A start position in metres as the ``lane`` column holds it (:func:`movgrasp.rollout.grid.position_label`).
+_POSITION = re.compile(r"^0\.\d{1,4}$")
 #: Extra column added by the reader: the file each row came from.
 SOURCE_COLUMN = "source"
 _KEY = ("method", "model", "seed", "task", "condition", "lane", "object", "trial")
@@ -63,13 +66,23 @@ def _check_allowed(frame: pd.DataFrame, column: str, allowed: Iterable[str], pat
         raise _fail(path, f"line {row + 2}: column {column!r} has unknown value {frame[column].iloc[row]!r} (allowed: {shown})")
 
 
-def read_trials(path: str | Path, taught_lanes: Sequence[str] = TAUGHT_LANES) -> pd.DataFrame:
+def is_position(lane: str) -> bool:
+    """True for a ``lane`` value that is a start position in metres (``"0.1575"``), not a lane letter."""
+    return bool(_POSITION.match(lane)) and position_label(float(lane)) == lane
+
+
+def read_trials(
+    path: str | Path, taught_lanes: Sequence[str] = TAUGHT_LANES, lanes_y: Mapping[str, float] | None = None
+) -> pd.DataFrame:
     """Read one ``trials.csv`` and validate it against the trials contract.
 
     Returns a DataFrame with typed columns (``seed``, ``trial``, ``trial_seed``,
     ``success`` int; ``grasp_time`` float with NaN for empty; ``episode_time`` float)
-    plus a ``source`` column holding ``path``. ``positions`` must agree with ``lane``
-    (``taught_lanes`` are taught, every other lane untaught).
+    plus a ``source`` column holding ``path``. ``lane`` is a lane letter or a start position in
+    metres (``0.1575``, the generalisation task's). ``positions`` must agree with ``lane``
+    (``taught_lanes`` are taught, every other lane untaught; a position in metres is taught within
+    :data:`movgrasp.rollout.grid.TAUGHT_TOLERANCE_M` of a taught lane's ``lanes_y``, the world's
+    ``world.lanes``; without ``lanes_y`` the ``positions`` of such rows are taken as written).
     """
     path = Path(path)
     if not path.is_file():
@@ -103,7 +116,7 @@ def read_trials(path: str | Path, taught_lanes: Sequence[str] = TAUGHT_LANES) ->
             raise _fail(path, f"line {row + 2}: column {column!r} must be a non-empty name, got {frame[column].iloc[row]!r}")
     _check_allowed(frame, "task", TASKS, path)
     _check_allowed(frame, "positions", POSITIONS, path)
-    _check_allowed(frame, "lane", LANES, path)
+    _check_allowed(frame, "lane", LANES + tuple(lane for lane in frame["lane"].unique() if is_position(lane)), path)
     _check_allowed(frame, "failure", ("",) + FAILURE_LABELS, path)
     _check_allowed(frame, "backend", BACKENDS, path)
     _check_allowed(frame, "success", ("0", "1"), path)
@@ -117,12 +130,15 @@ def read_trials(path: str | Path, taught_lanes: Sequence[str] = TAUGHT_LANES) ->
         row = int(bad.to_numpy().nonzero()[0][0])
         raise _fail(path, f"line {row + 2}: task 'table1' has condition {frame['condition'].iloc[row]!r}, "
                           f"not one of Table I's {list(CONDITIONS)}")
-    expected = frame["lane"].map(lambda lane: "taught" if lane in taught_lanes else "untaught")
-    bad = expected != frame["positions"]
+    taught_y = [float(lanes_y[lane]) for lane in taught_lanes] if lanes_y is not None else None
+    expected = frame["lane"].map(
+        lambda lane: positions_of(lane, taught_lanes, taught_y or ()) if lane in LANES or taught_y is not None else None)
+    bad = expected.notna() & (expected != frame["positions"])
     if bad.any():
         row = int(bad.to_numpy().nonzero()[0][0])
         raise _fail(path, f"line {row + 2}: lane {frame['lane'].iloc[row]!r} is {expected.iloc[row]!r} "
-                          f"(taught lanes {list(taught_lanes)}) but positions is {frame['positions'].iloc[row]!r}")
+                          f"(taught lanes {list(taught_lanes)}, in metres within {TAUGHT_TOLERANCE_M * 1000:g} mm of one) but positions is "
+                          f"{frame['positions'].iloc[row]!r}")
     for column in ("seed", "trial", "trial_seed", "success"):
         frame[column] = _int_column(frame, column, path)
     frame["grasp_time"] = _float_column(frame, "grasp_time", path, allow_empty=True)
@@ -140,7 +156,8 @@ def read_trials(path: str | Path, taught_lanes: Sequence[str] = TAUGHT_LANES) ->
 
 
 def read_trials_files(
-    paths: Sequence[str | Path], taught_lanes: Sequence[str] = TAUGHT_LANES, allow_duplicates: bool = False
+    paths: Sequence[str | Path], taught_lanes: Sequence[str] = TAUGHT_LANES, allow_duplicates: bool = False,
+    lanes_y: Mapping[str, float] | None = None,
 ) -> pd.DataFrame:
     """Read and concatenate several trials files.
 
@@ -149,7 +166,7 @@ def read_trials_files(
     """
     if not paths:
         raise DataFormatError("no trials files given")
-    frames = [read_trials(p, taught_lanes) for p in paths]
+    frames = [read_trials(p, taught_lanes, lanes_y) for p in paths]
     trials = pd.concat(frames, ignore_index=True)
     dup = trials.duplicated(list(_KEY), keep=False)
     if dup.any() and not allow_duplicates:

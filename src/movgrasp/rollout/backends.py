@@ -54,6 +54,7 @@ def sim_reset_options(trial: TrialSpec, world: Any, events: "EventConfig") -> di
         trial.condition,
         trial.trial_seed,
         rpm_range=tuple(world.rpm_range),
+        rpm_limits=tuple(world.rpm_limits),
         segment_s=tuple(world.random_segment_s),
         step_before_arrival_s=tuple(world.step_before_arrival_s),
     )

@@ -105,7 +105,7 @@ def eval_config_from_mapping(raw: Mapping[str, Any], key: str = "eval", world: A
     """Parse the composed ``eval`` mapping; unknown keys and bad values name their key.
 
     ``world`` (a :class:`movgrasp.world.WorldConfig`; default: its defaults) is the world the trials
-    will run in: its ``lanes`` and ``rpm_range`` bound the positions and speeds a task may list.
+    will run in: its ``lanes`` and ``rpm_limits`` bound the positions and speeds a task may list.
     """
     if world is None:
         from movgrasp.world.config import WorldConfig
@@ -123,7 +123,7 @@ def eval_config_from_mapping(raw: Mapping[str, Any], key: str = "eval", world: A
         raw.get("seed_base", 100000),
         raw.get("taught_lanes", list(TAUGHT_LANES)),
         lanes_y=world.lanes,
-        rpm_range=world.rpm_range,
+        rpm_limits=world.rpm_limits,
     )
     change = raw.get("max_step_change", list(LoopConfig.max_step_change))
     if isinstance(change, (str, bytes)) or not hasattr(change, "__iter__"):

@@ -12,8 +12,12 @@ Implements the protocol of paper section V:
 * ``untaught-objects`` (V-D): other objects at the untaught 88 rpm.
 * ``rolling-ball`` (V-E): a ball rolled across the belt that bounces off the wall.
 * ``irregular`` (V-F, first limitation): the apple's wobbling path.
+* ``generalisation`` (beyond the paper): fixed speeds 30-150 rpm x 9 positions in metres from lane A
+  to lane E, where success falls off between and past the taught conditions; run for the ``lstm``
+  runs only (``models: [lstm]``) and, by the ``ceiling`` stage, for the ideal controller.
 
-Off the paper's grid, a task may list any belt speed within ``world.rpm_range``
+Off the paper's grid, a task may list any belt speed within ``world.rpm_limits`` (the twin's
+extrapolation range, which contains the paper's ``world.rpm_range``)
 (``fixed-65``, ``step-50-67.5``: :func:`movgrasp.vocabulary.condition_rpms`) and any start
 position across the belt between the outer lanes, as a number in metres beside the lane letters
 (``lanes: [A, C, 0.158]``); such a position is taught when it lies within
@@ -27,7 +31,7 @@ evaluation range (``seed_base`` = 100000 by default), apart from the teaching se
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Iterable, Mapping, Sequence
 
 from movgrasp.errors import ConfigError
@@ -130,6 +134,8 @@ class TaskSpec:
     events: tuple[str, ...] = ("none",)
     trials: int = 20
     episode_steps: int = 140
+    #: Model kinds (``models.<kind>``) whose runs evaluate this task; None: every run.
+    models: tuple[str, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -189,9 +195,9 @@ def _check_allowed(names: Iterable[str], allowed: Sequence[str], key: str) -> No
             raise ConfigError(f"{key}: unknown name {name!r} (allowed: {', '.join(allowed)})")
 
 
-def _conditions(value: Any, rpm_range: Sequence[float], key: str) -> tuple[str, ...]:
+def _conditions(value: Any, rpm_limits: Sequence[float], key: str) -> tuple[str, ...]:
     conditions = _names(value, key)
-    low, high = (float(v) for v in rpm_range)
+    low, high = (float(v) for v in rpm_limits)
     for name in conditions:
         parsed = condition_rpms(name)
         if parsed is None:
@@ -199,12 +205,26 @@ def _conditions(value: Any, rpm_range: Sequence[float], key: str) -> tuple[str, 
                 f"{key}: unknown name {name!r} (allowed: random, fixed-<rpm>, step-<rpm>-<rpm>, e.g. fixed-65, step-50-67.5)"
             )
         if any(not low <= rpm <= high for rpm in parsed[1]):
-            raise ConfigError(f"{key}: {name} is outside world.rpm_range [{low:g}, {high:g}]")
+            raise ConfigError(f"{key}: {name} is outside world.rpm_limits [{low:g}, {high:g}] (the twin's belt speeds)")
     return conditions
 
 
+def _span(value: Mapping[str, Any], lanes_y: Mapping[str, float], key: str) -> list[float]:
+    # {from: A, to: E, count: 9}: count positions evenly from one lane's centre line to another's, in metres.
+    if set(value) != {"from", "to", "count"}:
+        raise ConfigError(f"{key}: a span of positions needs exactly the keys count, from, to (e.g. {{from: A, to: E, count: 9}}), "
+                          f"got {sorted(value)}")
+    _check_allowed([value["from"], value["to"]], LANES, key)
+    count = _positive_int(value["count"], f"{key}.count", minimum=2)
+    a, b = float(lanes_y[value["from"]]), float(lanes_y[value["to"]])
+    return [round(a + (b - a) * i / (count - 1), _POSITION_DECIMALS) for i in range(count)]
+
+
 def _lanes(value: Any, lanes_y: Mapping[str, float], key: str) -> tuple[str, ...]:
-    # Lane letters as they are; a number is a start position in metres, between the outer lanes.
+    # Lane letters as they are; a number is a start position in metres, between the outer lanes;
+    # a mapping {from, to, count} is that many positions evenly between two lanes (world.lanes).
+    if isinstance(value, Mapping):
+        value = _span(value, lanes_y, key)
     if isinstance(value, str) or not isinstance(value, Iterable):
         raise ConfigError(f"{key}: expected a list of lane letters or positions in metres, got {value!r}")
     low, high = min(lanes_y.values()), max(lanes_y.values())
@@ -236,27 +256,31 @@ def parse_task(
     objects: Sequence[str],
     *,
     lanes_y: Mapping[str, float],
-    rpm_range: Sequence[float],
+    rpm_limits: Sequence[float],
     prefix: str = "eval.tasks",
 ) -> TaskSpec:
     """Build a :class:`TaskSpec` from its config mapping; every name is checked.
 
-    ``lanes_y`` (``world.lanes``) bounds the positions in metres, ``rpm_range`` (``world.rpm_range``)
-    the speeds of the conditions.
+    ``lanes`` is a list of lane letters and positions in metres, or ``{from: A, to: E, count: 9}``:
+    ``count`` positions evenly from one lane's centre line to another's (to 0.1 mm).
+
+    ``lanes_y`` (``world.lanes``) bounds the positions in metres, ``rpm_limits`` (``world.rpm_limits``)
+    the speeds of the conditions. ``models`` (optional) lists the model kinds whose runs evaluate
+    the task (:func:`for_model`).
     """
     key = f"{prefix}.{name}"
     if name not in TASKS:
         raise ConfigError(f"{key}: unknown task {name!r} (allowed: {', '.join(TASKS)})")
     if not isinstance(raw, Mapping):
         raise ConfigError(f"{key}: expected a mapping, got {raw!r}")
-    allowed_keys = {"conditions", "lanes", "objects", "events", "trials", "episode_steps"}
+    allowed_keys = {"conditions", "lanes", "objects", "events", "trials", "episode_steps", "models"}
     extra = sorted(set(raw) - allowed_keys)
     if extra:
         raise ConfigError(f"{key}: unknown key(s) {extra} (allowed: {', '.join(sorted(allowed_keys))})")
     missing = sorted({"conditions", "lanes", "objects", "trials"} - set(raw))
     if missing:
         raise ConfigError(f"{key}: missing key(s) {missing}")
-    conditions = _conditions(raw["conditions"], rpm_range, f"{key}.conditions")
+    conditions = _conditions(raw["conditions"], rpm_limits, f"{key}.conditions")
     lanes = _lanes(raw["lanes"], lanes_y, f"{key}.lanes")
     task_objects = _names(raw["objects"], f"{key}.objects")
     _check_allowed(task_objects, objects, f"{key}.objects")
@@ -266,7 +290,8 @@ def parse_task(
     if trials > MAX_TRIALS_PER_CELL:
         raise ConfigError(f"{key}.trials: at most {MAX_TRIALS_PER_CELL} trials per cell, got {trials}")
     steps = _positive_int(raw.get("episode_steps", 140), f"{key}.episode_steps", minimum=2)
-    return TaskSpec(name, conditions, lanes, task_objects, events, trials, steps)
+    models = None if raw.get("models") is None else _names(raw["models"], f"{key}.models")
+    return TaskSpec(name, conditions, lanes, task_objects, events, trials, steps, models)
 
 
 def parse_grid(
@@ -277,11 +302,11 @@ def parse_grid(
     taught_lanes: Sequence[str] = TAUGHT_LANES,
     *,
     lanes_y: Mapping[str, float],
-    rpm_range: Sequence[float],
+    rpm_limits: Sequence[float],
 ) -> GridConfig:
     """Parse ``eval.tasks`` / ``eval.run_tasks`` / ``eval.objects`` into a :class:`GridConfig`.
 
-    ``lanes_y`` and ``rpm_range`` are the world's (``world.lanes``, ``world.rpm_range``): they bound
+    ``lanes_y`` and ``rpm_limits`` are the world's (``world.lanes``, ``world.rpm_limits``): they bound
     the speeds and positions a task may list and place the taught lanes.
     """
     catalogue = _names(objects, "eval.objects")
@@ -294,7 +319,7 @@ def parse_grid(
     for name in selected:
         if name not in tasks:
             raise ConfigError(f"eval.run_tasks: task {name!r} has no settings under eval.tasks")
-    parsed = {name: parse_task(name, tasks[name], catalogue, lanes_y=lanes_y, rpm_range=rpm_range) for name in tasks}
+    parsed = {name: parse_task(name, tasks[name], catalogue, lanes_y=lanes_y, rpm_limits=rpm_limits) for name in tasks}
     if isinstance(seed_base, bool) or not isinstance(seed_base, int) or seed_base < 100000:
         raise ConfigError(
             f"eval.seed_base: expected an integer >= 100000 (evaluation seeds stay apart from teaching seeds), got {seed_base!r}"
@@ -302,6 +327,21 @@ def parse_grid(
     taught = _names(taught_lanes, "eval.taught_lanes")
     _check_allowed(taught, LANES, "eval.taught_lanes")
     return GridConfig(parsed, selected, int(seed_base), catalogue, taught, tuple(float(lanes_y[lane]) for lane in taught))
+
+
+def for_model(grid: GridConfig, model: str, known_models: Sequence[str] | None = None) -> GridConfig:
+    """The grid a run of model kind ``model`` evaluates: ``run_tasks`` without the tasks whose
+    ``models`` list leaves it out (e.g. ``generalisation`` runs for ``lstm`` runs only).
+
+    ``known_models`` (the ``models`` catalogue's kinds), when given, checks every task's list.
+    The seeds of the tasks kept do not change (:func:`trial_seed` holds no other task).
+    """
+    if known_models is not None:
+        for name, spec in grid.tasks.items():
+            if spec.models is not None:
+                _check_allowed(spec.models, tuple(known_models), f"eval.tasks.{name}.models")
+    kept = tuple(t for t in grid.run_tasks if grid.tasks[t].models is None or model in grid.tasks[t].models)
+    return replace(grid, run_tasks=kept)
 
 
 def build_trials(grid: GridConfig) -> list[TrialSpec]:
@@ -336,6 +376,6 @@ def build_trials(grid: GridConfig) -> list[TrialSpec]:
 
 __all__ = [
     "EVENTS", "GridConfig", "TaskSpec", "TrialSpec",
-    "TAUGHT_TOLERANCE_M", "build_trials", "condition_group", "parse_grid", "parse_task", "position_label",
+    "TAUGHT_TOLERANCE_M", "build_trials", "condition_group", "for_model", "parse_grid", "parse_task", "position_label",
     "positions_of", "trial_seed",
 ]

@@ -54,7 +54,10 @@ class WorldConfig:
     tipped_angle_deg: float = 45.0  # an upright object tilted more than this counts as tipped
     step_before_arrival_s: tuple[float, float] = (0.5, 1.5)  # seeded range: step change this long before arrival
     random_segment_s: tuple[float, float] = (1.0, 3.0)  # seeded random profile: segment durations
-    rpm_range: tuple[float, float] = (50.0, 100.0)  # the conveyor's speed range (paper: 50-100 rpm)
+    rpm_range: tuple[float, float] = (50.0, 100.0)  # the paper's conveyor speed range (50-100 rpm); random profiles draw from it
+    # The speeds the twin's belt may be asked for in evaluation: its extrapolation range, beyond the paper's
+    # conveyor (the generalisation task runs 30-150 rpm). Must contain rpm_range.
+    rpm_limits: tuple[float, float] = (20.0, 160.0)
     push_speed_m_s: float = 0.12  # lane-change push: speed cap of the reaching tool
     push_force_n: float = 2.0  # lane-change push: force limit, applied at the object's base
     carry_speed_m_s: float = 0.4  # take-off event: speed of the hand carrying the object
@@ -117,10 +120,13 @@ class WorldConfig:
             value = getattr(self, key)
             if not isinstance(value, (int, float)) or value < 0:
                 raise ConfigError(f"world.{key} must be >= 0, got {value!r}")
-        for key in ("step_before_arrival_s", "random_segment_s", "rpm_range"):
+        for key in ("step_before_arrival_s", "random_segment_s", "rpm_range", "rpm_limits"):
             lo, hi = _pair(getattr(self, key), f"world.{key}")
             if lo <= 0 or hi < lo:
                 raise ConfigError(f"world.{key} must be [low, high] with 0 < low <= high, got {[lo, hi]}")
+        (lo, hi), (low, high) = _pair(self.rpm_range, "world.rpm_range"), _pair(self.rpm_limits, "world.rpm_limits")
+        if not low <= lo <= hi <= high:
+            raise ConfigError(f"world.rpm_limits [{low:g}, {high:g}] must contain world.rpm_range [{lo:g}, {hi:g}]")
         if not 0 < self.tipped_angle_deg < 90:
             raise ConfigError(f"world.tipped_angle_deg must be in (0, 90), got {self.tipped_angle_deg!r}")
         if self.object_start_x_m >= self.reach_x_m:
@@ -129,8 +135,12 @@ class WorldConfig:
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
-        for key in ("step_before_arrival_s", "random_segment_s", "rpm_range"):
+        for key in ("step_before_arrival_s", "random_segment_s", "rpm_range", "rpm_limits"):
             out[key] = list(out[key])
+        # rpm_limits only when changed: teaching logs embed this dict (meta "world"), so the paper's
+        # logs keep their bytes from before the key existed (and DVC re-runs nothing downstream of teach).
+        if tuple(self.rpm_limits) == WorldConfig.__dataclass_fields__["rpm_limits"].default:
+            del out["rpm_limits"]
         return out
 
     @classmethod

@@ -197,6 +197,7 @@ class ConveyorGraspEnv(gym.Env):
                 value,
                 0 if seed is None else seed,
                 rpm_range=cfg.rpm_range,
+                rpm_limits=cfg.rpm_limits,
                 segment_s=cfg.random_segment_s,
                 step_before_arrival_s=cfg.step_before_arrival_s,
             )

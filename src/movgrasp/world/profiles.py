@@ -123,13 +123,14 @@ class BeltProfile:
         rpm_range: tuple[float, float] = (50.0, 100.0),
         segment_s: tuple[float, float] = (1.0, 3.0),
         step_before_arrival_s: tuple[float, float] = (0.5, 1.5),
+        rpm_limits: tuple[float, float] | None = None,
     ) -> "BeltProfile":
         """Build the profile of a condition: ``fixed-<rpm>``, ``step-<a>-<b>`` or ``random``.
 
-        Any speed within ``rpm_range`` is a condition (Table I's are some:
-        :func:`movgrasp.vocabulary.condition_rpms` has the syntax). Step changes happen a seeded
-        time, uniform in ``step_before_arrival_s``, before the object would reach the robot at
-        the first speed.
+        Any speed within ``rpm_limits`` (default: ``rpm_range``) is a condition (Table I's are some:
+        :func:`movgrasp.vocabulary.condition_rpms` has the syntax); ``random`` draws its speeds from
+        ``rpm_range``, the paper's conveyor range. Step changes happen a seeded time, uniform in
+        ``step_before_arrival_s``, before the object would reach the robot at the first speed.
         """
         parsed = condition_rpms(name)
         if parsed is None:
@@ -137,9 +138,10 @@ class BeltProfile:
                 f"profile: unknown condition {name!r}; allowed: random, fixed-<rpm>, step-<rpm>-<rpm> (e.g. fixed-65, step-50-67.5)"
             )
         kind, rpms = parsed
-        low, high = rpm_range
+        low, high = rpm_range if rpm_limits is None else rpm_limits
         if any(not low <= rpm <= high for rpm in rpms):
-            raise ConfigError(f"profile: condition {name!r} is outside rpm_range [{low:g}, {high:g}]")
+            bound = "rpm_range" if rpm_limits is None else "rpm_limits"
+            raise ConfigError(f"profile: condition {name!r} is outside {bound} [{low:g}, {high:g}]")
         if kind == "fixed":
             return cls.fixed(rpms[0], name=name)
         if kind == "step":
