@@ -134,3 +134,11 @@ def test_bad_generalisation_config_names_the_key():
         build_report(report_config_from_dict({"generalisation": {"threshold": 1.5}}, {}))
     with pytest.raises(ConfigError, match=r"report.lanes_y: set from the composed config"):
         report_config_from_dict({"lanes_y": {"A": 0.1}}, {}, lanes_y=LANES_Y)
+
+
+def test_a_range_of_one_speed_reads_as_that_speed_alone():
+    taught, tested = (50.0, 100.0), (30.0, 150.0)
+    assert gen._range_text((40.0, 40.0), taught, tested) == "only at 40 rpm (10 rpm below the taught range)"
+    assert gen._range_text((80.0, 80.0), taught, tested) == "only at 80 rpm (inside the taught range)"
+    assert gen._range_text((120.0, 120.0), taught, tested) == "only at 120 rpm (20 rpm past the taught range)"
+    assert gen._range_text((50.0, 100.0), taught, tested) == "50–100 rpm (the taught range exactly)"

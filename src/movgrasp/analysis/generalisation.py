@@ -134,9 +134,14 @@ def success_range(curve: pd.DataFrame, threshold: float, taught_rpms: Sequence[f
 
 
 def _range_text(found: tuple[float, float] | None, taught: tuple[float, float], tested: tuple[float, float]) -> str:
+    """``found`` (from :func:`success_range`) in words, its ends against the taught range."""
     if found is None:
         return "at no tested speed"
     low, high = found
+    if low == high:  # one speed alone
+        where = (f"{taught[0] - low:g} rpm below the taught range" if low < taught[0] else
+                 f"{low - taught[1]:g} rpm past the taught range" if low > taught[1] else "inside the taught range")
+        return f"only at {low:g} rpm ({where})"
     ends = []
     if low < taught[0]:
         ends.append(f"{taught[0] - low:g} rpm below the taught range")
