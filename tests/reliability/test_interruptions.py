@@ -82,7 +82,11 @@ def test_killed_training_resumes_to_the_same_weights(tmp_path, reference_trainin
         assert not (last.parent / "metrics.json").exists()
     stopped_at = _epoch(last)
     assert 3 <= stopped_at < EPOCHS - 1, stopped_at  # interrupted mid-run, a checkpoint left
-    assert not [p for p in last.parent.iterdir() if p.name.startswith(".")], "a temporary checkpoint was left"
+    if sig == signal.SIGTERM:  # a clean stop finishes or removes its temporary files
+        left = [p.name for p in last.parent.iterdir() if p.name.startswith(".")]
+        assert not left, f"a temporary checkpoint was left: {left}"
+    # A SIGKILL may land inside a write and leave that write's hidden temporary (.last.ckpt.*):
+    # nothing can remove it, and it is never read. last.ckpt itself loaded above (_epoch), whole.
     done = run_stage_cli("train", root, config_dir=root, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
     assert _epoch(last) == EPOCHS - 1
