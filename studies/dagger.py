@@ -64,13 +64,39 @@ def closing_step(commands: np.ndarray) -> int:
     return int(closed[0]) if closed.size else len(gripper)
 
 
-def aggregate(ds: SequenceDataset, chosen: list[int], logs: list, until_close: bool = False) -> SequenceDataset:
+def grasp_aligned(commands: np.ndarray, between: np.ndarray) -> tuple[np.ndarray, int]:
+    """The demonstration's commands re-timed to the rollout's grasp, and how many steps they cover.
+
+    ``commands`` are one sequence's real steps, ``between[t]`` whether the rollout had the
+    object between its fingers after step t (the twin's state). Until the step that first
+    shows it, the labels are the demonstration's approach, time for time (held at its
+    grasp pose, fingers open, if the rollout is later); from it on they are the
+    demonstration's from its own closing step on (close, lift, return), shifted to start
+    there. Without such a step only the steps before the demonstration
+    closes are kept (the approach).
+    """
+    demo_close = closing_step(commands)
+    hits = np.flatnonzero(between)
+    if not hits.size or demo_close >= len(commands):
+        return commands[: min(demo_close, len(between))], min(demo_close, len(between))
+    grasp = int(hits[0]) + 1  # info after step t is what the observation of step t + 1 shows
+    before = commands[np.minimum(np.arange(grasp), demo_close)].copy()
+    before[demo_close:, -1] = commands[0, -1]  # later than the demonstration: wait at its grasp pose, fingers open
+    after = commands[demo_close:]
+    steps = min(len(between), grasp + len(after))
+    labels = np.concatenate([before, after])[:steps]
+    return labels, steps
+
+
+def aggregate(ds: SequenceDataset, chosen: list[int], logs: list, until_close: bool = False,
+              at_grasp: bool = False) -> SequenceDataset:
     """``ds`` followed by one sequence per rollout: its frames and joints, sequence ``i``'s commands.
 
     ``until_close``: keep only the rollout's steps before the demonstration closes the gripper.
     After a grasp the time-indexed labels contradict the rollout's own state (the policy
     may hold the object while the demonstration's gripper is still open), so the rollouts
     then teach the approach only.
+    ``at_grasp``: re-time the labels to the rollout's own grasp (:func:`grasp_aligned`).
     """
     n, t = ds.frame_index.shape
     frames, index, joints = [ds.frames], [ds.frame_index], [ds.joints]
@@ -79,13 +105,17 @@ def aggregate(ds: SequenceDataset, chosen: list[int], logs: list, until_close: b
     offset = ds.frames.shape[0]
     for i, log in zip(chosen, logs):
         real = int(min(ds.mask[i].sum(), log.steps))
-        if until_close:
+        labels = ds.commands[i]
+        if at_grasp:
+            labels, real = grasp_aligned(ds.commands[i][ds.mask[i]], np.asarray(log.info["object_between_fingers"], bool))
+            real = min(real, log.steps, t)
+        elif until_close:
             real = min(real, closing_step(ds.commands[i][ds.mask[i]]))
         steps = np.minimum(np.arange(t), real - 1)  # the end padding repeats the last real step
         frames.append(log.images[:real])
         index.append((offset + steps)[None].astype(np.int32))
         joints.append(log.joints[steps][None].astype(np.float32))
-        commands.append(ds.commands[i][steps][None])
+        commands.append(np.asarray(labels)[steps][None].astype(np.float32))
         mask.append((np.arange(t) < real)[None])
         meta = dict(ds.meta["sources"][int(ds.source[i])]["meta"], rollout_of_sequence=int(i))
         sources.append({"file": f"rollout-{i:02d}", "steps": real, "frame_offset": offset, "meta": meta})
@@ -109,6 +139,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--delays", type=int, nargs="+", default=[10], help="roll out the sequences with these added delays")
     ap.add_argument("--until-close", action="store_true", help="keep each rollout's steps before the demonstration closes only")
+    ap.add_argument("--at-grasp", action="store_true",
+                    help="re-time the labels to the rollout's own grasp (object between the fingers; the twin's state)")
     args = ap.parse_args()
     for path in (args.checkpoint, args.datasets / "proposed.npz", args.datasets / "test.npz"):
         if not path.is_file():
@@ -120,7 +152,7 @@ def main() -> None:
     world_cfg = ds.meta["sources"][0]["meta"].get("world")
     world = WorldConfig.from_dict(world_cfg) if isinstance(world_cfg, dict) else WorldConfig()
     rows, logs = rollout_sequences(ds, load_policy(str(args.checkpoint)), chosen, world)
-    out = aggregate(ds, chosen, logs, args.until_close)
+    out = aggregate(ds, chosen, logs, args.until_close, args.at_grasp)
     args.out.mkdir(parents=True, exist_ok=True)
     save_dataset(args.out / "proposed.npz", out)
     shutil.copy(args.datasets / "test.npz", args.out / "test.npz")

@@ -86,3 +86,21 @@ def test_the_approach_ends_where_the_demonstration_closes_the_gripper(dataset):
     out = dagger.aggregate(dataset, [i], [_log(40, 50)], until_close=True)
     assert out.mask[-1].sum() == 9  # only the steps before the demonstration closes
     assert dagger.aggregate(dataset, [i], [_log(40, 50)]).mask[-1].sum() == dataset.mask[i].sum()
+
+
+def test_labels_follow_the_rollouts_own_grasp():
+    commands = np.zeros((10, 5), np.float32)
+    commands[:, 0] = np.arange(10)  # the arm's label tells the demonstration's step
+    commands[:, 4] = np.where(np.arange(10) < 5, 0.017, -0.010)  # the demonstration closes at step 5
+    between = np.zeros(10, bool)
+    between[2:] = True  # the rollout has the object between its fingers after step 2: closes at step 3
+    labels, steps = dagger.grasp_aligned(commands, between)
+    assert steps == 8 and list(labels[:, 0]) == [0, 1, 2, 5, 6, 7, 8, 9]
+    assert list(labels[:, 4] < 0) == [False] * 3 + [True] * 5
+    between[:] = False
+    between[7:] = True  # later than the demonstration: wait at its grasp pose with open fingers until step 8
+    labels, steps = dagger.grasp_aligned(commands, between)
+    assert steps == 10 and list(labels[:, 0]) == [0, 1, 2, 3, 4, 5, 5, 5, 5, 6]
+    assert list(labels[:, 4] < 0) == [False] * 8 + [True] * 2
+    labels, steps = dagger.grasp_aligned(commands, np.zeros(10, bool))  # never there: the approach only
+    assert steps == 5 and list(labels[:, 0]) == [0, 1, 2, 3, 4]
