@@ -29,9 +29,10 @@ def _episode(steps: int, lane: str, seed: int) -> Episode:
                                               "delay_steps": 0, "seed": seed})
 
 
-def _log(steps: int, value: int) -> TrialLog:
+def _log(steps: int, value: int, between_from: int | None = None) -> TrialLog:
+    between = np.arange(steps) >= (steps if between_from is None else between_from)
     return TrialLog(joints=np.full((steps, 5), value / 255, np.float32), raw_commands=np.zeros((steps, 5), np.float32),
-                    commands=np.zeros((steps, 5), np.float32), info={},
+                    commands=np.zeros((steps, 5), np.float32), info={"object_between_fingers": between},
                     images=np.full((steps, 64, 128, 3), value, np.uint8))
 
 
@@ -104,3 +105,13 @@ def test_labels_follow_the_rollouts_own_grasp():
     assert list(labels[:, 4] < 0) == [False] * 8 + [True] * 2
     labels, steps = dagger.grasp_aligned(commands, np.zeros(10, bool))  # never there: the approach only
     assert steps == 5 and list(labels[:, 0]) == [0, 1, 2, 3, 4]
+
+
+def test_a_rollout_that_grasps_earlier_gets_the_demonstrations_close_lift_and_return_from_then_on(dataset):
+    i = 1
+    dataset.commands[i, :, 4] = np.where(np.arange(dataset.commands.shape[1]) < 20, 0.017, -0.010)
+    out = dagger.aggregate(dataset, [i], [_log(40, 50, between_from=9)], at_grasp=True)
+    real = int(dataset.mask[i].sum())
+    assert out.mask[-1].sum() == 10 + real - 20  # 10 steps of approach, then the demonstration from its close on
+    np.testing.assert_array_equal(out.commands[-1, :10], dataset.commands[i, :10])
+    np.testing.assert_array_equal(out.commands[-1, 10:10 + real - 20], dataset.commands[i, 20:real])
