@@ -143,11 +143,14 @@ stages:
             x: epoch
             y: val_loss
 
-  evaluate:
+  validate:
+    # Each run's checkpoint chosen among its saved epochs by closed loop, on trial seeds apart
+    # from Table I's (conf/validation): models/<run>/validated.ckpt, which evaluate loads.
     foreach: ${runs}
     do:
-      cmd: python -m movgrasp.evaluate ${hydra} method=${item.method} model=${item.model} seed=${item.seed}
-      deps: &evaluate_code_and_checkpoints
+      cmd: python -m movgrasp.validate ${hydra} method=${item.method} model=${item.model} seed=${item.seed}
+      deps:
+        - src/movgrasp/validate.py
         - src/movgrasp/evaluate.py
         - src/movgrasp/__init__.py
         - src/movgrasp/stage.py
@@ -185,6 +188,61 @@ stages:
         - src/movgrasp/robot/dynamixel/tables.py
         - models/${key}/best.ckpt
         - models/${key}/last.ckpt
+        - models/${key}/epochs
+      params:
+        - eval
+        - world
+        - validation
+      outs:
+        - models/${key}/validated.ckpt
+        - results/validation/${key}/trials.csv
+        - results/validation/${key}/checkpoints.csv
+        - results/validation/${key}/candidates
+      metrics:
+        - results/validation/${key}/metrics.json:
+            cache: false
+
+  evaluate:
+    foreach: ${runs}
+    do:
+      cmd: python -m movgrasp.evaluate ${hydra} method=${item.method} model=${item.model} seed=${item.seed} eval.checkpoint=validated
+      deps:
+        - src/movgrasp/evaluate.py
+        - src/movgrasp/__init__.py
+        - src/movgrasp/stage.py
+        - src/movgrasp/errors.py
+        - src/movgrasp/configs.py
+        - src/movgrasp/io.py
+        - src/movgrasp/vocabulary.py
+        - src/movgrasp/extras.py
+        - src/movgrasp/rollout
+        - src/movgrasp/analysis/__init__.py
+        - src/movgrasp/analysis/attention.py
+        - src/movgrasp/analysis/rerun.py
+        - src/movgrasp/world/__init__.py
+        - src/movgrasp/world/config.py
+        - src/movgrasp/world/env.py
+        - src/movgrasp/world/kinematics.py
+        - src/movgrasp/world/objects.py
+        - src/movgrasp/world/profiles.py
+        - src/movgrasp/world/assets
+        - src/movgrasp/models
+        - src/movgrasp/data
+        - src/movgrasp/teleop
+        - src/movgrasp/robot/__init__.py
+        - src/movgrasp/robot/base.py
+        - src/movgrasp/robot/mujoco_robot.py
+        - src/movgrasp/robot/camera.py
+        - src/movgrasp/robot/hardware.py
+        - src/movgrasp/robot/hardware_env.py
+        - src/movgrasp/robot/realtime.py
+        - src/movgrasp/robot/dynamixel/__init__.py
+        - src/movgrasp/robot/dynamixel/bus.py
+        - src/movgrasp/robot/dynamixel/calibration.py
+        - src/movgrasp/robot/dynamixel/follower.py
+        - src/movgrasp/robot/dynamixel/leader.py
+        - src/movgrasp/robot/dynamixel/tables.py
+        - models/${key}/validated.ckpt
       params:
         - eval
         - world
@@ -194,24 +252,6 @@ stages:
         - results/${key}/rollouts
       metrics:
         - results/${key}/metrics.json:
-            cache: false
-
-  validate:
-    foreach: ${runs}
-    do:
-      cmd: >-
-        python -m movgrasp.evaluate ${hydra} method=${item.method} model=${item.model} seed=${item.seed}
-        paths.results=results/validation eval.seed_base=${validation.seed_base} 'eval.run_tasks=[table1]'
-        eval.tasks.table1.trials=${validation.trials} eval.record_images=false
-      deps: *evaluate_code_and_checkpoints  # the evaluate stage's code and checkpoints
-      params:
-        - eval
-        - world
-        - validation
-      outs:
-        - results/validation/${key}/trials.csv
-      metrics:
-        - results/validation/${key}/metrics.json:
             cache: false
 
   ceiling:

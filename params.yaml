@@ -382,10 +382,12 @@ train:
     freeze: false
   resume: true
   checkpoint_every_n_epochs: 10
+  snapshot_every_n_epochs: 100
   per_method:
     conventional:
       batch_size: 3
       max_epochs: 111
+      snapshot_every_n_epochs: 10
 trainer:
   accelerator: cpu
   devices: 1
@@ -559,6 +561,7 @@ ceiling:
 validation:
   seed_base: 200000
   trials: 2
+  from_fraction: 0.6
 report:
   results_dir: null
   models_dir: null

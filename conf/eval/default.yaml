@@ -2,7 +2,8 @@
 # Trial seeds: seed_base + a stable integer of (task, condition, lane, object, trial),
 # apart from the teaching seeds (0 upward) so no trial repeats a demonstration.
 seed_base: 100000
-# Which checkpoint of the run the stage loads from models/<method>-<model>-s<seed>/: best | last.
+# Which checkpoint of the run the stage loads from models/<method>-<model>-s<seed>/: best | last |
+# validated (the validate stage's choice; dvc.yaml's evaluate stage loads it) | a saved epoch, epoch-<n>.
 checkpoint: best
 # Tasks to run, from `tasks` below (table1, disturbance, untaught-objects, rolling-ball, irregular, generalisation);
 # a task with `models` runs only for the runs of those model kinds.

@@ -12,10 +12,14 @@ train:
   pretrain:
     steps: 20              # the encoder pre-training path, briefly
   checkpoint_every_n_epochs: 1
+  snapshot_every_n_epochs: 2   # candidates of the validate stage: best, epoch-0006, last
   per_method:
     conventional:
       batch_size: 0        # 3 manual demonstrations here: full batch
       max_epochs: 8
+      snapshot_every_n_epochs: 2
+validation:
+  trials: 1
 eval:
   workers: 0               # one process: the test machine runs other jobs beside it
   batch_size: 4

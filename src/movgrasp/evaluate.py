@@ -1,7 +1,9 @@
 """Stage ``evaluate``: closed-loop evaluation of one trained run in the twin (paper section V).
 
-Reads the checkpoint the ``train`` stage wrote for (method, model, seed),
-``<paths.models>/<method>-<model>-s<seed>/<eval.checkpoint>.ckpt``, runs the configured
+Reads checkpoint ``eval.checkpoint`` of (method, model, seed) from
+``<paths.models>/<method>-<model>-s<seed>/``: ``best`` or ``last`` (the ``train`` stage's),
+``epoch-<n>`` (a saved epoch) or ``validated`` (the ``validate`` stage's choice, which the
+pipeline evaluates: ``dvc.yaml`` passes ``eval.checkpoint=validated``). It runs the configured
 tasks (``conf/eval/default.yaml``; a task listing ``models`` only for runs of those model kinds) and writes ``<paths.results>/<method>-<model>-s<seed>/``
 with ``trials.csv``, ``metrics.json``, ``videos/`` and ``rollouts/``::
 
@@ -16,7 +18,7 @@ An interrupted run continues where it stopped when started again (same config).
 process, the operator setting up and judging each trial at the terminal; rows have
 ``backend`` = ``hardware``. Write them beside the twin's results::
 
-    python -m movgrasp.evaluate robot=hardware paths.results=results/hardware method=proposed model=lstm seed=0
+    python -m movgrasp.evaluate robot=hardware paths.results=results/hardware eval.checkpoint=validated method=proposed model=lstm seed=0
 """
 
 from __future__ import annotations
@@ -33,7 +35,6 @@ from omegaconf import DictConfig, OmegaConf
 
 from movgrasp.stage import output_root, run_stage
 
-CHECKPOINTS = ("best", "last")
 BACKENDS = ("sim", "hardware")
 
 
@@ -45,15 +46,17 @@ def _name(value: Any, key: str) -> str:
     return value
 
 
-def evaluate_from_config(cfg: DictConfig, operator: Any = None) -> dict[str, Any]:
+def evaluate_from_config(cfg: DictConfig, operator: Any = None, out_dir: Path | None = None) -> dict[str, Any]:
     """Parse the composed config into dataclasses and call :func:`evaluate_policy`.
 
     ``operator`` replaces the terminal operator of the hardware backend
-    (a :class:`movgrasp.robot.hardware_env.TrialOperator`).
+    (a :class:`movgrasp.robot.hardware_env.TrialOperator`); ``out_dir`` the folder
+    ``<paths.results>/<run>`` (the validate stage's candidates).
     """
     from tqdm import tqdm
 
     from movgrasp.errors import ConfigError
+    from movgrasp.models.checkpoint import checkpoint_file
     from movgrasp.rollout.eval_config import RunInfo, eval_config_from_mapping
     from movgrasp.rollout.evaluation import evaluate_policy
     from movgrasp.rollout.grid import build_trials, for_model
@@ -67,8 +70,6 @@ def evaluate_from_config(cfg: DictConfig, operator: Any = None) -> dict[str, Any
         raise ConfigError(f"seed: {seed!r} must be a non-negative integer")
     raw_eval = dict(c.get("eval") or {})
     which = raw_eval.pop("checkpoint", "best")
-    if which not in CHECKPOINTS:
-        raise ConfigError(f"eval.checkpoint: {which!r} (allowed: {', '.join(CHECKPOINTS)})")
     world = WorldConfig.from_dict(c.get("world") or {})
     eval_cfg = eval_config_from_mapping(raw_eval, world=world)
     paths = c.get("paths") or {}
@@ -88,8 +89,8 @@ def evaluate_from_config(cfg: DictConfig, operator: Any = None) -> dict[str, Any
 
         eval_cfg, run, hooks = _hardware_backend(c["robot"], eval_cfg, run, operator)
         guard = sigterm_exits()  # SIGTERM unwinds like Ctrl-C: torque off, then exit 143
-    checkpoint = Path(paths["models"]) / run.name / f"{which}.ckpt"
-    out_dir = Path(output_root(paths["results"])) / run.name
+    checkpoint = checkpoint_file(Path(paths["models"]) / run.name, which)
+    out_dir = out_dir or Path(output_root(paths["results"])) / run.name
     total = len(build_trials(eval_cfg.grid))
     start = time.perf_counter()
     bars: list[Any] = []

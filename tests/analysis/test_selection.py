@@ -31,3 +31,21 @@ def test_the_seed_with_most_validation_successes_is_chosen_per_method_and_model(
 def test_no_validation_trials():
     assert select_seeds(pd.DataFrame()).empty
     assert "validate" in selection_markdown(select_seeds(pd.DataFrame()))
+
+
+def test_checkpoint_choices_are_read_per_run_and_tabulated(tmp_path):
+    from movgrasp.analysis.selection import checkpoint_choices_markdown, read_checkpoint_choices
+    from movgrasp.rollout.checkpoint_choice import choose
+
+    files = []
+    for run, successes in {"proposed-lstm-s0": [30, 41, 12], "proposed-lstm-s1": [20, 10, 5]}.items():
+        scores = choose(pd.DataFrame({"checkpoint": ["best", "epoch-0700", "last"], "epochs": [640, 700, 1000],
+                                      "successes": successes, "trials": [80] * 3}))
+        (tmp_path / run).mkdir()
+        scores.to_csv(tmp_path / run / "checkpoints.csv", index=False)
+        files.append(tmp_path / run / "checkpoints.csv")
+    choices = read_checkpoint_choices(files)
+    assert list(choices.loc[choices["chosen"], "checkpoint"]) == ["epoch-0700", "best"]
+    md = checkpoint_choices_markdown(choices)
+    assert "| proposed-lstm-s0 | best 30/80 (640) · **epoch-0700 41/80 (700)** · last 12/80 (1000) | epoch-0700 |" in md
+    assert checkpoint_choices_markdown(read_checkpoint_choices([])) == ""

@@ -81,6 +81,26 @@ def test_same_seed_same_weights(trained, datasets_dir, tmp_path):
     assert (trained / "metrics.json").read_bytes() == (tmp_path / "again" / "metrics.json").read_bytes()
 
 
+def test_saved_epochs_are_kept_and_change_nothing_else(trained, datasets_dir, tmp_path):
+    """`snapshot_every_n_epochs` keeps epochs/epoch-<n>.ckpt; best and last hold the same weights as without."""
+    out = tmp_path / "snapshots"
+    metrics = run(datasets_dir, out, snapshot_every_n_epochs=4)
+    assert sorted(p.name for p in (out / "epochs").iterdir()) == ["epoch-0004.ckpt", "epoch-0008.ckpt", "epoch-0012.ckpt"]
+    assert load_checkpoint(out / "epochs" / "epoch-0004.ckpt").epoch + 1 == 4
+    for name in ("best.ckpt", "last.ckpt"):
+        a, b = weights(trained / name), weights(out / name)
+        assert all(torch.equal(a[k], b[k]) for k in a), name
+    assert all(torch.equal(v, weights(out / "last.ckpt")[k]) for k, v in weights(out / "epochs" / "epoch-0012.ckpt").items())
+    early, later = (weights(out / "epochs" / f"epoch-{n:04d}.ckpt") for n in (4, 8))
+    assert not all(torch.equal(early[k], later[k]) for k in early)
+    assert metrics == json.loads((trained / "metrics.json").read_text())
+    # the same run elsewhere writes the same snapshot bytes (no absolute path inside)
+    elsewhere = tmp_path / "another" / "folder"
+    run(datasets_dir, elsewhere, snapshot_every_n_epochs=4)
+    for f in (out / "epochs").iterdir():
+        assert f.read_bytes() == (elsewhere / "epochs" / f.name).read_bytes(), f.name
+
+
 def test_resume_continues_from_last_epoch(datasets_dir, tmp_path):
     out = tmp_path / "run"
     run(datasets_dir, out, max_epochs=3, checkpoint_every_n_epochs=2)
@@ -164,5 +184,8 @@ def test_bad_train_config():
         train_config_from_mapping({"input_mixing": 1.5})
     with pytest.raises(ConfigError, match=r"train.joint_input: 'commands'"):
         train_config_from_mapping({"joint_input": "commands"})
+    with pytest.raises(ConfigError, match=r"train.snapshot_every_n_epochs: 15 must be 0 or a positive multiple of "
+                                          r"train.checkpoint_every_n_epochs \(10\)"):
+        train_config_from_mapping({"snapshot_every_n_epochs": 15})
     with pytest.raises(ConfigError, match=r"train: unknown keys \[.max_epoch.\]"):
         train_config_from_mapping({"max_epoch": 3})

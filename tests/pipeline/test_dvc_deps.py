@@ -44,7 +44,7 @@ def test_every_stage_has_an_entry_point():
     assert STAGES == sorted(["teach", "augment", "replay", "train", "evaluate", "validate", "ceiling", "report"])
     for stage in STAGES:
         assert module_file(stage_module(stage)) is not None, stage
-    assert stage_module("validate") == f"{PACKAGE}.evaluate"  # the evaluate stage on other trial seeds
+    assert stage_module("validate") == f"{PACKAGE}.validate"  # evaluate's code on other trial seeds, per candidate
 
 
 @pytest.mark.parametrize("stage", STAGES)

@@ -43,16 +43,17 @@ BIN = Path(sys.executable).parent
 # --- the scheduler, with stand-in jobs on a simulated clock ------------------------------
 
 RUNS = ("a", "b", "c")
-#: The paper pipeline's shape: teach -> augment -> replay, train@r -> evaluate@r, validate@r -> report.
+#: The paper pipeline's shape: teach -> augment -> replay, train@r -> validate@r -> evaluate@r -> report.
 UPSTREAM = {
     "teach": set(),
     "augment": {"teach"},
     "replay": {"augment"},
     **{f"train@{r}": {"teach", "augment"} for r in RUNS},
-    **{f"{s}@{r}": {f"train@{r}"} for s in ("evaluate", "validate") for r in RUNS},
+    **{f"validate@{r}": {f"train@{r}"} for r in RUNS},
+    **{f"evaluate@{r}": {f"validate@{r}"} for r in RUNS},
     "report": {"replay", "teach"} | {f"{s}@{r}" for s in ("train", "evaluate", "validate") for r in RUNS},
 }
-ORDER = ("teach", "augment", "replay", *(f"{s}@{r}" for s in ("train", "evaluate", "validate") for r in RUNS), "report")
+ORDER = ("teach", "augment", "replay", *(f"{s}@{r}" for s in ("train", "validate", "evaluate") for r in RUNS), "report")
 
 
 def plan(changed=ORDER) -> Plan:
@@ -138,10 +139,11 @@ def test_independent_stages_run_at_once_each_after_its_upstream():
         assert all(ends[up] <= starts[stage] for up in ups), stage
     assert world.most_at_once() == 2
     # replay and the first training start as augment ends; the third training waits for
-    # a free slot; the evaluations fill the other slot meanwhile: 24 s (in series: 42 s)
+    # a free slot; the validations and evaluations fill the other slot meanwhile, and the third
+    # run's two wait for its training: 25 s (in series: 40 s)
     assert starts["replay"] == starts["train@a"] == ends["augment"] == 2.0
     assert starts["train@b"] == ends["replay"] and starts["train@c"] == ends["train@a"]
-    assert ends["report"] == 24.0
+    assert ends["report"] == 25.0
 
 
 def test_one_job_runs_the_stages_in_dvc_serial_order():
@@ -156,7 +158,7 @@ def test_more_jobs_than_ready_stages_never_starts_a_stage_early():
     run(world, jobs=16)
     starts, ends = world.times("start"), world.times("end")
     assert min(starts[s] for s in ORDER if s not in ("teach", "augment")) >= ends["augment"]
-    assert world.most_at_once() == 6  # replay and the trainings (4), then the 6 evaluations
+    assert world.most_at_once() == 4  # replay and the trainings (4), then 3 validations, then 3 evaluations
 
 
 def test_a_busy_lock_is_retried_with_backoff_and_the_pipeline_goes_on():
@@ -210,14 +212,14 @@ def test_up_to_date_stages_are_skipped_without_a_process_unless_an_upstream_ran(
     # only train@a changed (say, its model's params): it, what reads it, and report run
     world = FakeDvc()
     outcome, lines = run(world, jobs=2, the_plan=plan(changed={"train@a"}))
-    assert world.starts() == ["train@a", "evaluate@a", "validate@a", "report"]
+    assert world.starts() == ["train@a", "validate@a", "evaluate@a", "report"]
     assert set(outcome.up_to_date) == set(ORDER) - set(world.starts())
     assert any(line.endswith("skip   teach  (up to date)") for line in lines)
 
 
 def test_a_stage_dvc_finds_unchanged_does_not_wake_its_downstream():
-    # train@a is handed to DVC (it changed), but DVC finds it up to date: evaluate@a and
-    # validate@a stay as they are, and report only runs because it changed itself
+    # train@a is handed to DVC (it changed), but DVC finds it up to date: validate@a and
+    # evaluate@a stay as they are, and report only runs because it changed itself
     world = FakeDvc(attempts={"train@a": [(0, "Stage 'train@a' didn't change, skipping")]})
     outcome, _ = run(world, jobs=2, the_plan=plan(changed={"train@a", "report"}))
     assert world.starts() == ["train@a", "report"]

@@ -30,7 +30,13 @@ from movgrasp.analysis.choices import departures_markdown, design_departures
 from movgrasp.analysis.fidelity import fidelity_markdown, replay_summary, run_training_metrics, training_condition_table
 from movgrasp.analysis.reading import reading
 from movgrasp.analysis.report_config import ReportConfig, check_config
-from movgrasp.analysis.selection import select_seeds, selected_trials, selection_markdown
+from movgrasp.analysis.selection import (
+    checkpoint_choices_markdown,
+    read_checkpoint_choices,
+    select_seeds,
+    selected_trials,
+    selection_markdown,
+)
 from movgrasp.analysis.states import (
     _pca_panels,
     analyse_states,
@@ -251,9 +257,13 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
     selection = select_seeds(read_trials_files(validation_files, cfg.taught_lanes, lanes_y=lanes_y)
                              if validation_files else pd.DataFrame())
     write_csv(out("tables/selection.csv"), selection)
+    choices = read_checkpoint_choices([] if cfg.sweep_dir else
+                                      sorted((Path(cfg.results_dir) / "validation").glob("*/checkpoints.csv")))
+    write_csv(out("tables/checkpoints.csv"), choices)
     selected = build_table1(selected_trials(table_trials, selection), tc) if not selection.empty else table.iloc[0:0]
     write_csv(out("tables/table1_selected.csv"), selected)
-    chosen = selection_markdown(selection) + ("\n" + table1_markdown(selected, tc) if not selection.empty else "")
+    chosen = (checkpoint_choices_markdown(choices) + "\n" if not choices.empty else "") + selection_markdown(selection) \
+        + ("\n" + table1_markdown(selected, tc) if not selection.empty else "")
     write_text(out("tables/table1_selected.md"), chosen)
     if cfg.sweep_dir:
         summary = _sweep_summary(trials, cfg)
@@ -380,8 +390,10 @@ def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, no
               "![Success rate per lane and condition](figures/success_heatmap.png)", "",
               "### Seeds", "", per_seed_markdown(per_seed),
               "### The policy chosen by validation (trial seeds apart from Table I's)", "",
-              "One seed per method and model, chosen by closed-loop success on validation trials that Table I "
-              "never uses; its Table I trials, which the choice did not see (the table above pools every seed).", "",
+              "Each run's checkpoint, chosen among its saved epochs by closed-loop success on validation trials that "
+              "Table I never uses (the `validate` stage; the tables above use these checkpoints), then one seed per "
+              "method and model by the same score, and its Table I trials, which no choice saw (the table above "
+              "pools every seed).", "",
               chosen,
               "## Imitation fidelity: the data's ceiling and the training conditions", "", fidelity,
               "## Robustness tasks (paper V-C to V-F)", "", robustness_markdown(robustness, tc),

@@ -1,10 +1,11 @@
-"""Choosing one policy among training seeds by closed loop, honestly.
+"""Choosing one policy among training seeds and saved epochs by closed loop, honestly.
 
-The ``validate`` stage runs each run's checkpoint on the Table I grid with trial seeds
-apart from Table I's (``validation.seed_base``, 200000+), as robomimic selects policies by
-rollouts. Per (method, model) the seed with the most validation successes is chosen
-(ties: the lower seed), and its Table I trials, which the choice never saw, are
-tabulated beside the pooled table. Both are labelled: the pooled table says what the
+The ``validate`` stage runs each run's candidate checkpoints on the Table I grid with trial
+seeds apart from Table I's (``validation.seed_base``, 200000+), as robomimic selects policies
+by rollouts, and keeps the best as the run's checkpoint (``checkpoints.csv``). Per (method,
+model) the seed whose chosen checkpoint has the most validation successes is chosen (ties:
+the lower seed), and its Table I trials, which no choice saw, are tabulated beside the
+pooled table. Both are labelled: the pooled table says what the
 method gives over seeds, the selected one what a user who validates before deploying gets.
 """
 
@@ -35,6 +36,28 @@ def selected_trials(trials: pd.DataFrame, selection: pd.DataFrame) -> pd.DataFra
     return trials.merge(chosen, on=["method", "model", "seed"], how="inner")
 
 
+def read_checkpoint_choices(files: list) -> pd.DataFrame:
+    """The validate stage's ``checkpoints.csv`` of each run (``<run>/checkpoints.csv``), with a ``run`` column."""
+    from pathlib import Path
+
+    frames = [pd.read_csv(f).assign(run=Path(f).parent.name) for f in files]
+    if not frames:
+        return pd.DataFrame(columns=["run", "checkpoint", "epochs", "successes", "trials", "chosen"])
+    return pd.concat(frames, ignore_index=True)[["run", "checkpoint", "epochs", "successes", "trials", "chosen"]]
+
+
+def checkpoint_choices_markdown(choices: pd.DataFrame) -> str:
+    """One line per run: every candidate's validation successes, the chosen one in bold."""
+    if choices.empty:
+        return ""
+    out = ["| run | candidates: validation successes (epochs) | chosen |", "|---|---|---|"]
+    for run, group in choices.groupby("run", sort=True):
+        cells = [("**{}**" if r.chosen else "{}").format(f"{r.checkpoint} {int(r.successes)}/{int(r.trials)} ({int(r.epochs)})")
+                 for r in group.itertuples()]
+        out.append(f"| {run} | {' · '.join(cells)} | {group.loc[group['chosen'], 'checkpoint'].iloc[0]} |")
+    return "\n".join(out) + "\n"
+
+
 def selection_markdown(selection: pd.DataFrame) -> str:
     if selection.empty:
         return "(no validation trials: run the `validate` stage)\n"
@@ -45,4 +68,5 @@ def selection_markdown(selection: pd.DataFrame) -> str:
     return "\n".join(out) + "\n"
 
 
-__all__ = ["SELECTION_COLUMNS", "select_seeds", "selected_trials", "selection_markdown"]
+__all__ = ["SELECTION_COLUMNS", "checkpoint_choices_markdown", "read_checkpoint_choices", "select_seeds", "selected_trials",
+           "selection_markdown"]

@@ -12,6 +12,7 @@ from pytorch_lightning.callbacks import ModelCheckpoint
 from pytorch_lightning.plugins.io import TorchCheckpointIO
 
 from movgrasp.io import atomic_path
+from movgrasp.models.checkpoint import SNAPSHOT_DIR, snapshot_name
 
 
 class BestCheckpoint(ModelCheckpoint):
@@ -42,6 +43,22 @@ class LastCheckpoint(pl.Callback):
             trainer.save_checkpoint(self.path)
 
 
+class EpochSnapshots(pl.Callback):
+    """Keep ``<folder>/epoch-<n>.ckpt`` after every ``every_n_epochs``-th epoch (the saved epochs).
+
+    Saving reads no random state and the callback has no state of its own, so a run with
+    snapshots writes the same ``best.ckpt`` and ``last.ckpt`` bytes as one without.
+    """
+
+    def __init__(self, folder: Path, every_n_epochs: int) -> None:
+        self.folder, self.every_n_epochs = Path(folder), int(every_n_epochs)
+
+    def on_train_epoch_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        done = trainer.current_epoch + 1
+        if done % self.every_n_epochs == 0 and not trainer.should_stop:
+            trainer.save_checkpoint(self.folder / f"{snapshot_name(done)}.ckpt")
+
+
 def _rebase_paths(value: Any, convert) -> Any:
     """Apply ``convert`` to every path string (and dict key) in a callback's state."""
     if isinstance(value, dict):
@@ -58,12 +75,18 @@ class AtomicCheckpointIO(TorchCheckpointIO):
     zip archive's root folder does not take the temporary file's random name.
 
     Lightning's checkpoint callbacks store absolute paths (``dirpath``, ``best_model_path``,
-    ``best_k_models``). They are saved relative to the checkpoint's folder and made
-    absolute again on load, so the same run gives the same bytes in any clone.
+    ``best_k_models``). They are saved relative to the run folder (the checkpoint's folder;
+    its parent for a saved epoch in ``epochs/``) and made absolute again on load, so the
+    same run gives the same bytes in any clone.
     """
 
-    def save_checkpoint(self, checkpoint: dict[str, Any], path, storage_options=None) -> None:
+    @staticmethod
+    def _run_folder(path) -> str:
         folder = os.path.abspath(os.path.dirname(path))
+        return os.path.dirname(folder) if os.path.basename(folder) == SNAPSHOT_DIR else folder
+
+    def save_checkpoint(self, checkpoint: dict[str, Any], path, storage_options=None) -> None:
+        folder = self._run_folder(path)
 
         def relative(text: str) -> str:
             if os.path.isabs(text) and (text == folder or text.startswith(folder + os.sep)):
@@ -78,7 +101,7 @@ class AtomicCheckpointIO(TorchCheckpointIO):
 
     def load_checkpoint(self, path, map_location=None, weights_only=None) -> dict[str, Any]:
         checkpoint = torch.load(path, map_location=map_location or "cpu", weights_only=True)
-        folder = os.path.abspath(os.path.dirname(path))
+        folder = self._run_folder(path)
 
         def absolute(text: str) -> str:
             if text.startswith("@run/"):

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -115,6 +116,32 @@ def checkpoint_meta(
         "normalization": normalizer.to_checkpoint(),
         "epoch": int(epoch),
     }
+
+
+# The checkpoints of a run folder, by name: what `eval.checkpoint` selects.
+CHECKPOINT_NAMES = ("best", "last", "validated")  # and the saved epochs, epoch-<n> (epochs/epoch-<n>.ckpt)
+SNAPSHOT_DIR = "epochs"
+_SNAPSHOT = re.compile(r"epoch-(\d{4,})")
+
+
+def snapshot_name(epochs: int) -> str:
+    """The name of the checkpoint saved after ``epochs`` epochs: ``epoch-0700``."""
+    return f"epoch-{int(epochs):04d}"
+
+
+def snapshot_epochs(name: str) -> int | None:
+    """Epochs completed of a saved-epoch name (``epoch-0700`` -> 700); None for any other name."""
+    match = _SNAPSHOT.fullmatch(name)
+    return int(match.group(1)) if match else None
+
+
+def checkpoint_file(run_dir: str | Path, name: Any, key: str = "eval.checkpoint") -> Path:
+    """The file of checkpoint ``name`` in ``run_dir``; a :class:`ConfigError` naming ``key`` for any other name."""
+    if isinstance(name, str) and name in CHECKPOINT_NAMES:
+        return Path(run_dir) / f"{name}.ckpt"
+    if isinstance(name, str) and snapshot_epochs(name) is not None:
+        return Path(run_dir) / SNAPSHOT_DIR / f"{name}.ckpt"
+    raise ConfigError(f"{key}: {name!r} (allowed: {', '.join(CHECKPOINT_NAMES)}, or a saved epoch epoch-<n>)")
 
 
 def save_checkpoint(path: str | Path, model: MotionModel, meta: Mapping[str, Any]) -> None:

@@ -101,6 +101,9 @@ class TrainConfig:
     # last.ckpt is written every this many epochs and at the end; best.ckpt is chosen
     # among the same epochs (a checkpoint per 0.2 s epoch would cost ~10 % of training).
     checkpoint_every_n_epochs: int = 10
+    # Also keep epochs/epoch-<n>.ckpt every this many epochs (0 = none): the saved epochs the
+    # validate stage chooses among by closed loop. A multiple of checkpoint_every_n_epochs.
+    snapshot_every_n_epochs: int = 0
     # The encoder learned first as an autoencoder of the training frames, optionally kept
     # frozen after (EIPL's two-stage CAE-RNN); steps 0 = end to end, as in the paper.
     pretrain: PretrainConfig = field(default_factory=PretrainConfig)
@@ -111,6 +114,9 @@ class TrainConfig:
         for name, value in positive.items():
             if not value > 0:
                 raise ConfigError(f"{k}.{name}: {value} must be > 0")
+        if self.snapshot_every_n_epochs < 0 or self.snapshot_every_n_epochs % self.checkpoint_every_n_epochs:
+            raise ConfigError(f"{k}.snapshot_every_n_epochs: {self.snapshot_every_n_epochs} must be 0 or a positive "
+                              f"multiple of {k}.checkpoint_every_n_epochs ({self.checkpoint_every_n_epochs})")
         nonneg = {
             "weight_decay": self.weight_decay,
             "batch_size": self.batch_size,

@@ -15,8 +15,8 @@ from pytorch_lightning.utilities.exceptions import SIGTERMException
 
 from movgrasp.errors import CheckpointError
 from movgrasp.io import write_csv, write_json
-from movgrasp.models.callbacks import AtomicCheckpointIO, BestCheckpoint, LastCheckpoint
-from movgrasp.models.checkpoint import JointNormalizer, load_checkpoint
+from movgrasp.models.callbacks import AtomicCheckpointIO, BestCheckpoint, EpochSnapshots, LastCheckpoint
+from movgrasp.models.checkpoint import SNAPSHOT_DIR, JointNormalizer, load_checkpoint
 from movgrasp.models.datamodule import SequenceDataModule, fit_normalizer, read_training_dataset
 from movgrasp.models.lightning_module import (
     MotionLightningModule,
@@ -115,6 +115,9 @@ def train_model(
         enable_version_counter=False,
         auto_insert_metric_name=False,
     )
+    callbacks: list[pl.Callback] = [checkpoints, LastCheckpoint(out_dir / "last.ckpt", train_cfg.checkpoint_every_n_epochs)]
+    if train_cfg.snapshot_every_n_epochs:
+        callbacks.append(EpochSnapshots(out_dir / SNAPSHOT_DIR, train_cfg.snapshot_every_n_epochs))
     trainer = pl.Trainer(
         accelerator=trainer_cfg.accelerator,
         devices=trainer_cfg.devices,
@@ -130,7 +133,7 @@ def train_model(
         num_sanity_val_steps=0,
         gradient_clip_val=train_cfg.gradient_clip_val or None,
         logger=CSVLogger(str(out_dir), name="", version=""),
-        callbacks=[checkpoints, LastCheckpoint(out_dir / "last.ckpt", train_cfg.checkpoint_every_n_epochs)],
+        callbacks=callbacks,
         plugins=[AtomicCheckpointIO()],
         default_root_dir=str(out_dir),
     )
