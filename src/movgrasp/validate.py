@@ -20,6 +20,7 @@ An interrupted stage continues where it stopped when started again (its evaluati
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import sys
@@ -32,21 +33,27 @@ from omegaconf import DictConfig, OmegaConf
 from movgrasp.stage import output_root, run_stage
 
 
-def _validation_settings(c: dict[str, Any]) -> tuple[int, int, float]:
+@dataclasses.dataclass(frozen=True)
+class ValidationSettings:
+    """``validation.*`` (conf/validation/default.yaml)."""
+
+    seed_base: int
+    trials: int
+    from_fraction: float = 1.0
+
+
+def _validation_settings(c: dict[str, Any]) -> ValidationSettings:
+    from movgrasp.configs import config_from_mapping
     from movgrasp.errors import ConfigError
 
-    v = dict(c.get("validation") or {})
-    unknown = sorted(set(v) - {"seed_base", "trials", "from_fraction"})
-    if unknown:
-        raise ConfigError(f"validation.{unknown[0]}: unknown key (known: from_fraction, seed_base, trials)")
-    seed_base, trials, fraction = v.get("seed_base"), v.get("trials"), v.get("from_fraction", 1.0)
-    if isinstance(seed_base, bool) or not isinstance(seed_base, int) or seed_base < 0:
-        raise ConfigError(f"validation.seed_base: {seed_base!r} must be a non-negative integer")
-    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
-        raise ConfigError(f"validation.trials: {trials!r} must be a positive integer")
-    if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not 0.0 <= fraction <= 1.0:
-        raise ConfigError(f"validation.from_fraction: {fraction!r} must be a number in [0, 1]")
-    return seed_base, trials, float(fraction)
+    v = config_from_mapping(ValidationSettings, c.get("validation") or {}, "validation")
+    if v.seed_base < 0:
+        raise ConfigError(f"validation.seed_base: {v.seed_base} must be >= 0")
+    if v.trials < 1:
+        raise ConfigError(f"validation.trials: {v.trials} must be >= 1")
+    if not 0.0 <= v.from_fraction <= 1.0:
+        raise ConfigError(f"validation.from_fraction: {v.from_fraction} must lie in [0, 1]")
+    return v
 
 
 def validate_from_config(cfg: DictConfig) -> dict[str, Any]:
@@ -60,7 +67,7 @@ def validate_from_config(cfg: DictConfig) -> dict[str, Any]:
     from movgrasp.vocabulary import run_name
 
     c = OmegaConf.to_container(cfg, resolve=True)
-    seed_base, trials, fraction = _validation_settings(c)
+    settings = _validation_settings(c)
     paths = c.get("paths") or {}
     for key in ("models", "results"):
         if not isinstance(paths.get(key), str):
@@ -71,12 +78,12 @@ def validate_from_config(cfg: DictConfig) -> dict[str, Any]:
     run_dir = Path(paths["models"]) / run
     out = Path(output_root(paths["results"])) / "validation" / run
     rows = []
-    for name in candidate_checkpoints(run_dir, fraction):
+    for name in candidate_checkpoints(run_dir, settings.from_fraction):
         sub = OmegaConf.create(c)
         OmegaConf.update(sub, "eval.checkpoint", name)
-        OmegaConf.update(sub, "eval.seed_base", seed_base)
+        OmegaConf.update(sub, "eval.seed_base", settings.seed_base)
         OmegaConf.update(sub, "eval.run_tasks", ["table1"])
-        OmegaConf.update(sub, "eval.tasks.table1.trials", trials)
+        OmegaConf.update(sub, "eval.tasks.table1.trials", settings.trials)
         OmegaConf.update(sub, "eval.record_images", False)
         overall = evaluate_from_config(sub, out_dir=out / "candidates" / name)["overall"]
         rows.append({"checkpoint": name, "epochs": checkpoint_epochs(run_dir, name),

@@ -61,7 +61,8 @@ def test_stage_scores_every_candidate_and_copies_the_chosen_one(tmp_path, tiny_c
 
 
 @pytest.mark.parametrize("change, key", [({"trials": 0}, "validation.trials"), ({"from_fraction": 1.5}, "validation.from_fraction"),
-                                         ({"seed_base": -1}, "validation.seed_base"), ({"trial": 2}, "validation.trial")])
+                                         ({"seed_base": -1}, "validation.seed_base"), ({"trial": 2}, "validation: unknown keys ['trial']"),
+                                         ({"trials": 1.5}, "validation.trials")])
 def test_bad_validation_settings_are_one_line_errors(tmp_path, capsys, change, key):
     with pytest.raises(SystemExit) as exc:
         run_stage("validate", lambda: validate_from_config(_validation_cfg(tmp_path, **change)))
