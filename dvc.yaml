@@ -134,6 +134,7 @@ stages:
       outs:
         - models/${key}/best.ckpt
         - models/${key}/last.ckpt
+        - models/${key}/epochs            # the saved epochs (train.snapshot_every_n_epochs) the validate stage chooses among
       metrics:
         - models/${key}/metrics.json:
             cache: false
