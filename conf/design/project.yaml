@@ -9,9 +9,14 @@ train:
   # encoder, closed-loop success rose with every 200 epochs from 400 to 1000 for both seeds
   # measured (reports/ablations.md, third study); end to end, 2000 epochs had done worse.
   max_epochs: 1000
+  # Saved epochs, among which the validate stage chooses each run's checkpoint by closed loop
+  # (conf/validation; paper: the lowest validation loss). Seeds peak at different epochs and
+  # the validation loss cannot see it (reports/ablations.md, ninth study).
+  snapshot_every_n_epochs: 100
   per_method:
     conventional:
       max_epochs: 111        # 111 x 9 mini-batches = 999 steps, as proposed's 1000 full-batch steps
+      snapshot_every_n_epochs: 10  # 90 steps, against proposed's 100
 models:
   lstm: &project_model
     encoder:
