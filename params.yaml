@@ -617,6 +617,7 @@ report:
     n_components: 3
     include_padding: false
     checkpoint_names:
+    - validated.ckpt
     - best.ckpt
     - last.ckpt
     recurrent_kinds:

@@ -27,7 +27,7 @@ pca:
   crop_delayed_tail: true   # as augment.crop_delayed_tail
   n_components: 3           # principal components
   include_padding: false    # also analyse the states at padded steps after a pattern ends
-  checkpoint_names: [best.ckpt, last.ckpt]  # first found in models/<run>/ is used
+  checkpoint_names: [validated.ckpt, best.ckpt, last.ckpt]  # first found in models/<run>/ is used (validated: the one evaluate ran)
   recurrent_kinds: [lstm, gru]   # drawn in pca_lstm.png; at least one is required
   feedforward_kinds: [ffn, tdnn] # drawn in pca_ffn.png
 probe:

@@ -30,7 +30,7 @@ class PCAConfig:
     crop_delayed_tail: bool = True        # as augment.crop_delayed_tail
     n_components: int = 3                 # principal components plotted
     include_padding: bool = False         # also use the states at padded steps after a pattern ends
-    checkpoint_names: list[str] = field(default_factory=lambda: ["best.ckpt", "last.ckpt"])  # first found is used
+    checkpoint_names: list[str] = field(default_factory=lambda: ["validated.ckpt", "best.ckpt", "last.ckpt"])  # first found is used
     recurrent_kinds: list[str] = field(default_factory=lambda: ["lstm", "gru"])   # pca_lstm.png, at least one required
     feedforward_kinds: list[str] = field(default_factory=lambda: ["ffn", "tdnn"])  # pca_ffn.png
 
