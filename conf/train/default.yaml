@@ -31,9 +31,8 @@ pretrain:
   freeze: false          # keep the pre-trained encoder fixed while the policy trains (CAE-RNN)
 resume: true             # continue from <paths.models>/<run>/last.ckpt when present
 checkpoint_every_n_epochs: 10  # last.ckpt every n epochs and at the end; best.ckpt chosen among the same epochs
-snapshot_every_n_epochs: 0     # also keep epochs/epoch-<n>.ckpt every n epochs (a multiple of the above; 0 = none):
+snapshot_every_n_epochs: 0     # also keep epochs/epoch-<n>.ckpt every n epochs and at the end (a multiple of the above; 0 = at the end only):
                                # the saved epochs among which the validate stage chooses by closed loop
-                               # (the pipeline's train stage outputs epochs/: it needs at least one)
 # Overrides for one method only. The 27 manual demonstrations hold 9x the unique frames of
 # the 3 slow ones (3780 vs 420), so a full-batch step costs 9x as much (about 31 min per
 # run here). Conventional runs instead take mini-batches of 3 sequences (about 420 frames

@@ -84,6 +84,9 @@ def test_same_seed_same_weights(trained, datasets_dir, tmp_path):
 def test_saved_epochs_are_kept_and_change_nothing_else(trained, datasets_dir, tmp_path):
     """`snapshot_every_n_epochs` keeps epochs/epoch-<n>.ckpt; best and last hold the same weights as without."""
     out = tmp_path / "snapshots"
+    metrics = run(datasets_dir, out, snapshot_every_n_epochs=5)
+    assert sorted(p.name for p in (out / "epochs").iterdir()) == ["epoch-0005.ckpt", "epoch-0010.ckpt", "epoch-0012.ckpt"]
+    out = tmp_path / "snapshots-4"
     metrics = run(datasets_dir, out, snapshot_every_n_epochs=4)
     assert sorted(p.name for p in (out / "epochs").iterdir()) == ["epoch-0004.ckpt", "epoch-0008.ckpt", "epoch-0012.ckpt"]
     assert load_checkpoint(out / "epochs" / "epoch-0004.ckpt").epoch + 1 == 4
@@ -91,6 +94,7 @@ def test_saved_epochs_are_kept_and_change_nothing_else(trained, datasets_dir, tm
         a, b = weights(trained / name), weights(out / name)
         assert all(torch.equal(a[k], b[k]) for k in a), name
     assert all(torch.equal(v, weights(out / "last.ckpt")[k]) for k, v in weights(out / "epochs" / "epoch-0012.ckpt").items())
+    assert [p.name for p in (trained / "epochs").iterdir()] == [f"epoch-{EPOCHS:04d}.ckpt"]  # 0: the final epoch only
     early, later = (weights(out / "epochs" / f"epoch-{n:04d}.ckpt") for n in (4, 8))
     assert not all(torch.equal(early[k], later[k]) for k in early)
     assert metrics == json.loads((trained / "metrics.json").read_text())

@@ -44,10 +44,11 @@ class LastCheckpoint(pl.Callback):
 
 
 class EpochSnapshots(pl.Callback):
-    """Keep ``<folder>/epoch-<n>.ckpt`` after every ``every_n_epochs``-th epoch (the saved epochs).
+    """Keep ``<folder>/epoch-<n>.ckpt`` after every ``every_n_epochs``-th epoch and the final one.
 
-    Saving reads no random state and the callback has no state of its own, so a run with
-    snapshots writes the same ``best.ckpt`` and ``last.ckpt`` bytes as one without.
+    The saved epochs; ``every_n_epochs`` 0 keeps the final epoch only, so the folder (an output
+    of the pipeline's train stage) always exists. Saving reads no random state and the callback
+    has no state of its own: a run with snapshots trains the same weights as one without.
     """
 
     def __init__(self, folder: Path, every_n_epochs: int) -> None:
@@ -55,7 +56,8 @@ class EpochSnapshots(pl.Callback):
 
     def on_train_epoch_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
         done = trainer.current_epoch + 1
-        if done % self.every_n_epochs == 0 and not trainer.should_stop:
+        due = (self.every_n_epochs and done % self.every_n_epochs == 0) or done >= (trainer.max_epochs or 0)
+        if due and not trainer.should_stop:
             trainer.save_checkpoint(self.folder / f"{snapshot_name(done)}.ckpt")
 
 

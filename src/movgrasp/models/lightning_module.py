@@ -101,8 +101,9 @@ class TrainConfig:
     # last.ckpt is written every this many epochs and at the end; best.ckpt is chosen
     # among the same epochs (a checkpoint per 0.2 s epoch would cost ~10 % of training).
     checkpoint_every_n_epochs: int = 10
-    # Also keep epochs/epoch-<n>.ckpt every this many epochs (0 = none): the saved epochs the
-    # validate stage chooses among by closed loop. A multiple of checkpoint_every_n_epochs.
+    # Also keep epochs/epoch-<n>.ckpt every this many epochs and at the end (0 = at the end only):
+    # the saved epochs the validate stage chooses among by closed loop. A multiple of
+    # checkpoint_every_n_epochs.
     snapshot_every_n_epochs: int = 0
     # The encoder learned first as an autoencoder of the training frames, optionally kept
     # frozen after (EIPL's two-stage CAE-RNN); steps 0 = end to end, as in the paper.

@@ -116,8 +116,7 @@ def train_model(
         auto_insert_metric_name=False,
     )
     callbacks: list[pl.Callback] = [checkpoints, LastCheckpoint(out_dir / "last.ckpt", train_cfg.checkpoint_every_n_epochs)]
-    if train_cfg.snapshot_every_n_epochs:
-        callbacks.append(EpochSnapshots(out_dir / SNAPSHOT_DIR, train_cfg.snapshot_every_n_epochs))
+    callbacks.append(EpochSnapshots(out_dir / SNAPSHOT_DIR, train_cfg.snapshot_every_n_epochs))
     trainer = pl.Trainer(
         accelerator=trainer_cfg.accelerator,
         devices=trainer_cfg.devices,
