@@ -1,0 +1,322 @@
+"""Where the object is when the gripper closes: the closing geometry of Table I trials (a diagnostic).
+
+The failure labels say *that* a trial was knocked or late; this study measures *how far off*
+the hand was. Each policy runs chosen Table I cells with Table I's own trial seeds (so its
+successes match the ``evaluate`` stage's for the same checkpoint), and for every trial the
+step that :func:`movgrasp.rollout.labels.label_trial` judges (the closing nearest to the
+object) gives the object's offset from the fingertips' centre: along the belt (positive: the
+object has passed), across it (positive: beyond the hand, away from the robot) and vertically
+(positive: the object's origin above the fingertips). Under a speed change it also gives the
+time from the change to the closing, and the offset a policy that ignored the change would
+have had: the extra belt travel, (v_after - v_before) x that time. The ideal controller
+(``ideal``) is the reference of what a grasp that works looks like::
+
+    python studies/closing_geometry.py --params params.yaml \
+        --policy s0=<repro>/models/proposed-lstm-s0/validated.ckpt --policy ideal=ideal \
+        --conditions fixed-50 fixed-100 step-50-100 step-100-50 --trials 10 --out closing
+
+writes ``<out>/closing.csv`` (one row per trial), ``<out>/closing.md`` (per policy and
+condition: successes, and the median offsets of successes and failures) and
+``<out>/closing.png`` (offsets at closing per condition; under speed changes, the offset
+against the time since the change beside the no-adaptation line).
+
+``--dataset <repro>/data/datasets/proposed.npz`` adds the same question without the twin: on
+each training sequence, how far (at the tool point, forward kinematics) the policy's command
+is from the sequence's own command, over the sequence and over the steps just before the
+sequence closes the gripper; fed the sequence's measured joints (``teacher``, as in training)
+or its own previous command (``free``), with the sequence's frames either way. Rows go to
+``<out>/fit.csv``, medians per lane and speed ratio to ``<out>/fit.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from movgrasp.data.dataset import SequenceDataset, load_dataset
+from movgrasp.rollout.backends import make_sim_env, sim_arm_facts, sim_reset_options
+from movgrasp.rollout.eval_config import eval_config_from_mapping
+from movgrasp.rollout.grid import build_trials
+from movgrasp.rollout.labels import LabelConfig, label_trial
+from movgrasp.rollout.loop import TrialLog
+from movgrasp.rollout.policy_sources import IdealPolicy, load_policy
+from movgrasp.rollout.summaries import ArmFacts
+from movgrasp.rollout.vector import TrialJob, VectorConfig, make_batches, run_batches
+from movgrasp.world import WorldConfig
+from movgrasp.world.kinematics import forward
+
+COLUMNS = (
+    "policy", "condition", "lane", "trial", "trial_seed", "success", "failure", "close_step", "close_time_s",
+    "along_mm", "across_mm", "vertical_mm", "gap_mm", "rpm_at_close", "change_time_s", "since_change_s",
+    "ignored_change_mm", "leave_step",
+)
+
+
+def closing_geometry(log: TrialLog, arm: ArmFacts, labels: LabelConfig, speed_per_rpm: float) -> dict[str, Any]:
+    """One trial's label and the object's offset from the fingertips at the judged closing.
+
+    Offsets are in millimetres in the belt's frame: ``along`` the direction of travel,
+    ``across`` it (horizontal, positive to the left of travel: away from the robot, whose
+    base lies on the right of the belt), ``vertical``. ``change_time_s`` is the first step
+    whose belt speed differs from the first step's (None on a constant belt),
+    ``ignored_change_mm`` the extra travel since then at the speed difference
+    (``speed_per_rpm``: belt metres per second per rpm, the world's ``belt_speed(1)``).
+    """
+    info = log.info
+    outcome = label_trial(info | {"commands": log.commands}, log.success, arm.gripper_open, arm.gripper_closed,
+                          arm.belt_direction, labels, log.nan_action)
+    row: dict[str, Any] = {"success": int(outcome.success), "failure": outcome.failure}
+    n = log.steps
+    rpm = np.asarray(info["belt_rpm"], dtype=np.float64) if n else np.zeros(0)
+    times = np.asarray(info["time"], dtype=np.float64) if n else np.zeros(0)
+    changed = np.flatnonzero(np.abs(rpm - rpm[0]) > 1e-9) if n else np.zeros(0, int)
+    change = int(changed[0]) if changed.size else None
+    row["change_time_s"] = float(times[change]) if change is not None else None
+    deviation = np.abs(log.joints[:, :4] - log.joints[0, :4]).max(axis=1) if n else np.zeros(0)
+    left = np.flatnonzero(deviation > labels.leave_distance)
+    row["leave_step"] = int(left[0]) if left.size else None
+    close = outcome.close_step
+    row["close_step"] = close
+    if close is None:
+        row.update(close_time_s=None, along_mm=None, across_mm=None, vertical_mm=None, gap_mm=None,
+                   rpm_at_close=None, since_change_s=None, ignored_change_mm=None)
+        return row
+    direction = np.asarray(arm.belt_direction, dtype=np.float64)
+    direction = direction / np.linalg.norm(direction)
+    across_dir = np.cross([0.0, 0.0, 1.0], direction)
+    rel = np.asarray(info["object_pos"][close], dtype=np.float64) - np.asarray(info["ee_pos"][close], dtype=np.float64)
+    row.update(
+        close_time_s=float(times[close]),
+        along_mm=1000.0 * float(rel @ direction),
+        across_mm=1000.0 * float(rel @ across_dir),
+        vertical_mm=1000.0 * float(rel[2]),
+        gap_mm=1000.0 * float(info["gripper_opening"][close]),
+        rpm_at_close=float(rpm[close]),
+    )
+    if change is not None and close >= change:
+        since = float(times[close] - times[change])
+        gain = (float(rpm[close]) - float(rpm[0])) * speed_per_rpm
+        row.update(since_change_s=since, ignored_change_mm=1000.0 * gain * since)
+    else:
+        row.update(since_change_s=None, ignored_change_mm=None)
+    return row
+
+
+def summarise(logs: list[TrialLog], arm: ArmFacts, labels: LabelConfig, speed_per_rpm: float) -> list[dict[str, Any]]:
+    return [closing_geometry(log, arm, labels, speed_per_rpm) for log in logs]
+
+
+def run_policy(name: str, source: str, params: Mapping[str, Any], conditions: Sequence[str], lanes: Sequence[str],
+               trials: int, workers: int, batch_size: int) -> pd.DataFrame:
+    """Every trial of ``conditions`` x ``lanes`` x ``trials`` with Table I's seeds, as closing rows."""
+    world = WorldConfig.from_dict(params["world"])
+    raw = dict(params["eval"])
+    raw.pop("checkpoint", None)
+    table1 = dict(raw["tasks"]["table1"], conditions=list(conditions), lanes=list(lanes), trials=int(trials))
+    raw.update(run_tasks=["table1"], tasks={**raw["tasks"], "table1": table1}, workers=workers,
+               batch_size=batch_size, record_images=False, record="none")
+    cfg = eval_config_from_mapping(raw, world=world)
+    specs = build_trials(cfg.grid)
+    env = make_sim_env(world, specs[0].episode_steps)
+    try:
+        arm = sim_arm_facts(env)
+    finally:
+        env.close()
+    jobs = [TrialJob(t.trial_seed, sim_reset_options(t, world=world, events=cfg.events), t.episode_steps, {"task": t.task})
+            for t in specs]
+    batches = make_batches(jobs, cfg.vector.batch_size)
+    factory = IdealPolicy if source == "ideal" else functools.partial(load_policy, source)
+    out: dict[int, list[dict[str, Any]]] = {}
+    summary = functools.partial(summarise, arm=arm, labels=cfg.labels, speed_per_rpm=float(world.belt_speed(1.0)))
+    vector = VectorConfig(workers=workers, batch_size=cfg.vector.batch_size)
+    for key, rows in run_batches({k: [jobs[i] for i in b] for k, b in enumerate(batches)},
+                                 factory, functools.partial(make_sim_env, world), summary, cfg.loop, vector):
+        out[key] = rows
+    rows = []
+    for key, batch in enumerate(batches):
+        for i, geometry in zip(batch, out[key]):
+            t = specs[i]
+            rows.append({"policy": name, "condition": t.condition, "lane": t.lane, "trial": t.trial,
+                         "trial_seed": t.trial_seed, **geometry})
+    return pd.DataFrame(rows, columns=list(COLUMNS))
+
+
+def _median(values: pd.Series) -> str:
+    values = pd.to_numeric(values, errors="coerce").dropna()
+    return f"{values.median():+.0f}" if len(values) else "–"
+
+
+def summary_markdown(df: pd.DataFrame) -> str:
+    """Per policy and condition: successes, and median offsets [mm] at closing of successes | failures."""
+    lines = ["| policy | condition | grasped | closed | along, held \\| failed | across, held \\| failed | "
+             "vertical, held \\| failed | ignored-change travel, failed | failures |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---|"]
+    for (policy, condition), g in df.groupby(["policy", "condition"], sort=False):
+        held, failed = g[g.success == 1], g[g.success == 0]
+        labels = failed.failure.value_counts()
+        lines.append(
+            f"| {policy} | {condition} | {len(held)}/{len(g)} | {int(g.close_step.notna().sum())} | "
+            f"{_median(held.along_mm)} \\| {_median(failed.along_mm)} | {_median(held.across_mm)} \\| {_median(failed.across_mm)} | "
+            f"{_median(held.vertical_mm)} \\| {_median(failed.vertical_mm)} | {_median(failed.ignored_change_mm)} | "
+            + ", ".join(f"{k} {v}" for k, v in labels.items()) + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def draw(df: pd.DataFrame, path: Path, align_tolerance_mm: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    policies = list(dict.fromkeys(df.policy))
+    conditions = list(dict.fromkeys(df.condition))
+    steps = [c for c in conditions if c.startswith("step-")]
+    cols = len(conditions) + len(steps)
+    fig, axes = plt.subplots(len(policies), cols, figsize=(2.9 * cols, 2.7 * len(policies)), squeeze=False)
+    colours = {"": "tab:green", "knocked": "tab:red", "late": "tab:orange", "early": "tab:purple",
+               "dropped": "tab:blue", "no_reach": "tab:gray", "nan_action": "black"}
+    for r, policy in enumerate(policies):
+        for c, condition in enumerate(conditions + steps):
+            ax = axes[r][c]
+            g = df[(df.policy == policy) & (df.condition == condition)]
+            timing = c >= len(conditions)
+            for failure, part in g.groupby("failure"):
+                if timing:
+                    part = part[part.since_change_s.notna()]
+                    ax.scatter(part.since_change_s, part.along_mm, s=9, c=colours.get(failure, "k"), label=failure or "held")
+                else:
+                    ax.scatter(part.along_mm, part.across_mm, s=9, c=colours.get(failure, "k"), label=failure or "held")
+            if timing:
+                span = pd.to_numeric(g.since_change_s, errors="coerce").dropna()
+                if len(span):
+                    t = np.linspace(0.0, float(span.max()), 20)
+                    gain = pd.to_numeric(g.ignored_change_mm, errors="coerce") / span.reindex(g.index)
+                    slope = float(gain.dropna().median()) if gain.notna().any() else 0.0
+                    ax.plot(t, slope * t, "k--", lw=1, label="change ignored")
+                ax.axhspan(-align_tolerance_mm, align_tolerance_mm, color="0.9", zorder=0)
+                ax.set_xlabel("closing - speed change [s]")
+                ax.set_ylabel("along belt [mm]")
+                ax.set_title(f"{policy}: {condition}, timing", fontsize=8)
+            else:
+                ax.axvspan(-align_tolerance_mm, align_tolerance_mm, color="0.9", zorder=0)
+                ax.axhline(0, color="0.6", lw=0.5)
+                ax.set_xlabel("along belt [mm] (+ passed)")
+                ax.set_ylabel("across [mm] (+ far side)")
+                ax.set_title(f"{policy}: {condition}  {int(g.success.sum())}/{len(g)}", fontsize=8)
+            ax.tick_params(labelsize=7)
+    axes[0][0].legend(fontsize=6, loc="best")
+    fig.suptitle("Object minus fingertips at the judged closing (shaded: the along-belt alignment tolerance)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+#: Steps before the sequence's closing (and the closing itself) that ``near_close_mm`` averages.
+NEAR_CLOSE_STEPS = 5
+
+
+def demo_close_step(commands: np.ndarray) -> int | None:
+    """The first step whose gripper command is past the middle of its open -> closed swing."""
+    gripper = np.asarray(commands, dtype=np.float64)[:, 4]
+    if not gripper.min() < gripper[0]:
+        return None
+    return int(np.argmax(gripper < 0.5 * (gripper[0] + gripper.min())))
+
+
+def sequence_fit(policy: Any, ds: SequenceDataset, i: int, mode: str) -> dict[str, Any]:
+    """Tool-point error [mm] of ``policy``'s commands on sequence ``i`` of ``ds``, ``teacher`` or ``free``."""
+    steps = int(ds.mask[i].sum())
+    frames, joints, commands = ds.images(i)[:steps], ds.joints[i, :steps], ds.commands[i, :steps]
+    policy.reset(1)
+    errors, previous = [], joints[0]
+    for t in range(steps):
+        given = joints[t] if mode == "teacher" else previous
+        out = np.asarray(policy.step(frames[t], np.asarray(given, np.float32)), dtype=np.float64).reshape(-1)
+        errors.append(1000.0 * float(np.linalg.norm(forward(out) - forward(commands[t]))))
+        previous = out
+    err = np.asarray(errors)
+    close = demo_close_step(commands)
+    near = err[max(close - NEAR_CLOSE_STEPS, 0): close + 1] if close is not None else err[:0]
+    return {"mode": mode, "close_step": close, "mean_mm": float(err.mean()),
+            "near_close_mm": float(near.mean()) if near.size else None,
+            "max_near_close_mm": float(near.max()) if near.size else None}
+
+
+def dataset_fit(name: str, source: str, ds: SequenceDataset) -> pd.DataFrame:
+    from movgrasp.models import Policy
+
+    policy = Policy.from_checkpoint(source)
+    lanes = [src["meta"].get("lane") for src in ds.meta["sources"]]
+    rows = [{"policy": name, "sequence": i, "lane": lanes[int(ds.source[i])], "speed_ratio": float(ds.speed_ratio[i]),
+             "delay_steps": int(ds.delay_steps[i]), **sequence_fit(policy, ds, i, mode)}
+            for mode in ("teacher", "free") for i in range(len(ds))]
+    return pd.DataFrame(rows)
+
+
+def fit_markdown(df: pd.DataFrame) -> str:
+    """Median tool-point error [mm] per policy, mode, lane and speed ratio: whole sequence | near the closing."""
+    lines = ["| policy | input | lane | ratio 1 | ratio 1.5 | ratio 2 |", "|---|---|---|---:|---:|---:|"]
+    for (policy, mode, lane), g in df.groupby(["policy", "mode", "lane"], sort=False):
+        cells = []
+        for ratio in (1.0, 1.5, 2.0):
+            r = g[np.isclose(g.speed_ratio, ratio)]
+            cells.append(f"{r.mean_mm.median():.0f} \\| {r.near_close_mm.median():.0f}" if len(r) else "–")
+        lines.append(f"| {policy} | {mode} | {lane} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--params", type=Path, default=Path("params.yaml"), help="the composed config (world, eval)")
+    ap.add_argument("--policy", action="append", required=True, metavar="NAME=CHECKPOINT",
+                    help="a label and a checkpoint file, or NAME=ideal for the ground-truth controller (repeatable)")
+    ap.add_argument("--conditions", nargs="+", default=["fixed-50", "fixed-100", "step-50-100", "step-100-50"])
+    ap.add_argument("--lanes", nargs="+", default=["A", "B", "C", "D", "E"])
+    ap.add_argument("--trials", type=int, default=10, help="trials per (condition, lane): Table I's first ones")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--batch-size", type=int, default=10)
+    ap.add_argument("--dataset", type=Path, help="a training dataset (npz): also the offline fit on its sequences")
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args(argv)
+
+    params = yaml.safe_load(args.params.read_text())
+    policies = []
+    for item in args.policy:
+        name, sep, source = item.partition("=")
+        if not sep or not name or not source:
+            raise SystemExit(f"--policy {item!r}: expected NAME=CHECKPOINT or NAME=ideal")
+        if source != "ideal" and not Path(source).is_file():
+            raise SystemExit(f"--policy {item!r}: {source} is not a file")
+        policies.append((name, source))
+    dataset = None
+    if args.dataset is not None:
+        if not args.dataset.is_file():
+            raise SystemExit(f"--dataset {args.dataset}: not a file")
+        dataset = load_dataset(args.dataset)
+    frames = [run_policy(name, source, params, args.conditions, args.lanes, args.trials, args.workers, args.batch_size)
+              for name, source in policies]
+    df = pd.concat(frames, ignore_index=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    df.to_csv(args.out / "closing.csv", index=False, float_format="%.4f")
+    table = summary_markdown(df)
+    (args.out / "closing.md").write_text(table)
+    tolerance = 1000.0 * float(params["eval"]["labels"]["align_tolerance"])
+    draw(df, args.out / "closing.png", tolerance)
+    print(table)
+    if dataset is not None:
+        fit = pd.concat([dataset_fit(name, source, dataset) for name, source in policies if source != "ideal"],
+                        ignore_index=True)
+        fit.to_csv(args.out / "fit.csv", index=False, float_format="%.3f")
+        (args.out / "fit.md").write_text(fit_markdown(fit))
+        print(fit_markdown(fit))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,147 @@
+"""studies/closing_geometry.py: the object's offset from the fingertips at the judged closing."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from movgrasp.rollout.labels import LabelConfig
+from movgrasp.rollout.loop import TrialLog
+from movgrasp.rollout.summaries import ArmFacts
+
+ROOT = Path(__file__).resolve().parents[2]
+spec = importlib.util.spec_from_file_location("closing_geometry_study", ROOT / "studies" / "closing_geometry.py")
+study = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(study)
+
+ARM = ArmFacts(gripper_open=0.017, gripper_closed=-0.01, belt_direction=(1.0, 0.0, 0.0))
+SPEED_PER_RPM = 2.0 * math.pi / 60.0 * 0.02   # the world's belt_speed(1): 20 mm roller
+
+
+def _log(rpm: list[float], close_at: int | None, offset: tuple[float, float, float], tipped_at: int | None = None) -> TrialLog:
+    """A trial of len(rpm) steps: the hand at the origin, the object at ``offset`` at every step."""
+    n = len(rpm)
+    gripper = np.full(n, ARM.gripper_open)
+    if close_at is not None:
+        gripper[close_at:] = ARM.gripper_closed
+    commands = np.zeros((n, 5), np.float32)
+    commands[:, 4] = gripper
+    joints = np.zeros((n, 5), np.float32)
+    joints[3:, 0] = 0.5   # left home at step 3
+    tipped = np.zeros(n, bool)
+    if tipped_at is not None:
+        tipped[tipped_at:] = True
+    info = {
+        "time": 0.1 * (np.arange(n) + 1), "belt_rpm": np.asarray(rpm, np.float64),
+        "object_pos": np.tile(np.asarray(offset), (n, 1)), "ee_pos": np.zeros((n, 3)),
+        "gripper_opening": np.full(n, 0.05), "object_between_fingers": np.zeros(n, bool),
+        "object_height": np.zeros(n), "object_tipped": tipped, "object_on_belt": np.ones(n, bool),
+        "is_success": np.zeros(n, bool),
+    }
+    return TrialLog(joints=joints, raw_commands=commands, commands=commands, info=info)
+
+
+def test_offsets_at_the_closing_are_in_the_belt_frame_in_millimetres():
+    row = study.closing_geometry(_log([50.0] * 10, 6, (0.03, -0.01, 0.004)), ARM, LabelConfig(), SPEED_PER_RPM)
+    assert row["failure"] == "late" and row["success"] == 0
+    assert row["close_step"] == 6 and row["close_time_s"] == pytest.approx(0.7)
+    assert row["along_mm"] == pytest.approx(30.0)
+    # across = (z x travel) . offset: travel +x, so +y (left of travel) is positive
+    assert row["across_mm"] == pytest.approx(-10.0)
+    assert row["vertical_mm"] == pytest.approx(4.0)
+    assert row["gap_mm"] == pytest.approx(50.0)
+    assert row["leave_step"] == 3
+    assert row["change_time_s"] is None and row["since_change_s"] is None and row["ignored_change_mm"] is None
+
+
+def test_a_speed_change_gives_the_travel_a_policy_that_ignored_it_would_be_off_by():
+    rpm = [50.0] * 4 + [100.0] * 6   # the belt doubles after step 3
+    row = study.closing_geometry(_log(rpm, 8, (0.0, 0.0, 0.0), tipped_at=9), ARM, LabelConfig(), SPEED_PER_RPM)
+    assert row["failure"] == "knocked"
+    assert row["change_time_s"] == pytest.approx(0.5)
+    assert row["since_change_s"] == pytest.approx(0.4)
+    assert row["ignored_change_mm"] == pytest.approx(1000.0 * 50.0 * SPEED_PER_RPM * 0.4)
+    assert row["rpm_at_close"] == 100.0
+
+
+def test_no_closing_leaves_the_offsets_empty():
+    row = study.closing_geometry(_log([75.0] * 5, None, (0.2, 0.0, 0.0)), ARM, LabelConfig(), SPEED_PER_RPM)
+    assert row["failure"] == "no_reach" and row["close_step"] is None
+    assert row["along_mm"] is None and row["since_change_s"] is None
+
+
+def test_the_summary_and_figure_cover_every_policy_and_condition(tmp_path):
+    rows = []
+    for policy in ("a", "b"):
+        for condition, rpm in (("fixed-50", [50.0] * 10), ("step-50-100", [50.0] * 4 + [100.0] * 6)):
+            for trial, close in enumerate((6, 8)):
+                geometry = study.closing_geometry(_log(rpm, close, (0.02 * trial, 0.0, 0.0)), ARM, LabelConfig(), SPEED_PER_RPM)
+                rows.append({"policy": policy, "condition": condition, "lane": "C", "trial": trial, "trial_seed": trial, **geometry})
+    df = pd.DataFrame(rows, columns=list(study.COLUMNS))
+    table = study.summary_markdown(df)
+    assert table.count("\n") == 2 + 4
+    assert "| a | step-50-100 | 0/2 | 2 |" in table
+    study.draw(df, tmp_path / "closing.png", 15.0)
+    assert (tmp_path / "closing.png").stat().st_size > 10_000
+
+
+def test_a_bad_policy_argument_is_a_one_line_error(tmp_path):
+    with pytest.raises(SystemExit, match="expected NAME=CHECKPOINT"):
+        study.main(["--params", str(ROOT / "params.yaml"), "--policy", "nocheckpoint", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit, match="is not a file"):
+        study.main(["--params", str(ROOT / "params.yaml"), "--policy", f"x={tmp_path}/missing.ckpt", "--out", str(tmp_path)])
+    assert not any(tmp_path.iterdir())
+
+
+class _Replay:
+    """A policy that sends the dataset's own command (plus ``offset`` rad on j1) at each step."""
+
+    def __init__(self, commands: np.ndarray, offset: float = 0.0):
+        self.commands, self.offset, self.t = commands, offset, 0
+
+    def reset(self, batch_size: int = 1) -> None:
+        self.t = 0
+
+    def step(self, image, joints):
+        out = self.commands[self.t].astype(np.float64).copy()
+        out[0] += self.offset
+        self.t += 1
+        return out
+
+
+def _dataset(steps: int = 12, close_at: int = 7):
+    from movgrasp.data.dataset import SequenceDataset
+
+    commands = np.zeros((1, steps, 5), np.float32)
+    commands[0, :, 1] = np.linspace(0.0, 0.6, steps)
+    commands[0, :, 4] = 0.017
+    commands[0, close_at:, 4] = -0.01
+    return SequenceDataset(
+        frames=np.zeros((steps, 64, 128, 3), np.uint8), frame_index=np.arange(steps)[None], joints=commands.copy(),
+        commands=commands, mask=np.ones((1, steps), bool), source=np.zeros(1, np.int64),
+        speed_ratio=np.ones(1), delay_steps=np.zeros(1, np.int64), meta={"sources": [{"meta": {"lane": "C"}}]},
+    )
+
+
+def test_the_offline_fit_is_zero_for_the_sequence_itself_and_grows_with_an_offset():
+    from movgrasp.world.kinematics import forward
+
+    ds = _dataset()
+    assert study.demo_close_step(ds.commands[0]) == 7
+    for mode in ("teacher", "free"):
+        exact = study.sequence_fit(_Replay(ds.commands[0]), ds, 0, mode)
+        assert exact["close_step"] == 7 and exact["mean_mm"] == pytest.approx(0.0, abs=1e-9)
+    off = study.sequence_fit(_Replay(ds.commands[0], offset=0.05), ds, 0, "teacher")
+    q = ds.commands[0, 7].astype(np.float64)
+    turned = q.copy()
+    turned[0] += 0.05
+    step_mm = 1000.0 * np.linalg.norm(forward(turned) - forward(q))
+    assert off["max_near_close_mm"] == pytest.approx(step_mm, rel=0.2) and off["near_close_mm"] > 1.0
+    opened = ds.commands[0].copy()
+    opened[:, 4] = 0.017
+    assert study.demo_close_step(opened) is None
