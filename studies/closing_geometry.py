@@ -25,7 +25,13 @@ each training sequence, how far (at the tool point, forward kinematics) the poli
 is from the sequence's own command, over the sequence and over the steps just before the
 sequence closes the gripper; fed the sequence's measured joints (``teacher``, as in training)
 or its own previous command (``free``), with the sequence's frames either way. Rows go to
-``<out>/fit.csv``, medians per lane and speed ratio to ``<out>/fit.md``.
+``<out>/fit.csv``, medians per lane and speed ratio to ``<out>/fit.md``. ``--fit-epochs
+<models>/<run> ...`` runs that fit for every saved epoch of each run (``epochs/``, and ``best``),
+without the twin: ``<out>/fit_epochs.csv`` and ``<out>/fit_epochs.png`` (the error near the
+closing beside the error over the whole sequence, per saved epoch)::
+
+    python studies/closing_geometry.py --dataset <repro>/data/datasets/proposed.npz \
+        --fit-epochs <repro>/models/proposed-lstm-s{0,1,2} --out closing
 """
 
 from __future__ import annotations
@@ -272,10 +278,49 @@ def fit_markdown(df: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+def fit_over_epochs(runs: Sequence[Path], ds: SequenceDataset) -> pd.DataFrame:
+    """:func:`dataset_fit` of every saved epoch and ``best`` of each run folder (``epoch`` -1: best)."""
+    frames = []
+    for run in runs:
+        checkpoints = sorted((run / "epochs").glob("epoch-*.ckpt")) + [run / "best.ckpt"]
+        for ck in checkpoints:
+            fit = dataset_fit(f"{run.name}:{ck.stem}", str(ck), ds)
+            fit["run"] = run.name
+            fit["epoch"] = int(ck.stem.split("-")[1]) if ck.stem.startswith("epoch-") else -1
+            frames.append(fit)
+    return pd.concat(frames, ignore_index=True)
+
+
+def draw_fit_epochs(df: pd.DataFrame, path: Path) -> None:
+    """Median tool-point error per saved epoch: near the closing (solid) and over the sequence (dashed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(9.5, 3.4), sharey=True)
+    for ax, mode in zip(axes, ("teacher", "free")):
+        for i, (run, g) in enumerate(df[(df["mode"] == mode) & (df.epoch >= 0)].groupby("run")):
+            m = g.groupby("epoch")[["near_close_mm", "mean_mm"]].median()
+            colour = f"C{i}"
+            ax.plot(m.index, m.near_close_mm, "-o", ms=3, color=colour, label=f"{run}: near the closing")
+            ax.plot(m.index, m.mean_mm, "--", color=colour, label=f"{run}: whole sequence")
+        ax.set_xlabel("epoch")
+        ax.set_title({"teacher": "fed the sequence's measured joints", "free": "fed its own previous command"}[mode], fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("tool point from the sequence's command [mm]")
+    axes[0].legend(fontsize=6)
+    fig.suptitle("Fit of the training sequences per saved epoch (median over the 27 sequences; "
+                 f"near the closing: the {NEAR_CLOSE_STEPS} steps before it and the closing)", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--params", type=Path, default=Path("params.yaml"), help="the composed config (world, eval)")
-    ap.add_argument("--policy", action="append", required=True, metavar="NAME=CHECKPOINT",
+    ap.add_argument("--policy", action="append", default=[], metavar="NAME=CHECKPOINT",
                     help="a label and a checkpoint file, or NAME=ideal for the ground-truth controller (repeatable)")
     ap.add_argument("--conditions", nargs="+", default=["fixed-50", "fixed-100", "step-50-100", "step-100-50"])
     ap.add_argument("--lanes", nargs="+", default=["A", "B", "C", "D", "E"])
@@ -283,6 +328,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--batch-size", type=int, default=10)
     ap.add_argument("--dataset", type=Path, help="a training dataset (npz): also the offline fit on its sequences")
+    ap.add_argument("--fit-epochs", type=Path, nargs="+", default=[], metavar="RUN",
+                    help="run folders (models/<run>): the offline fit of each saved epoch (needs --dataset)")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
 
@@ -295,15 +342,28 @@ def main(argv: Sequence[str] | None = None) -> None:
         if source != "ideal" and not Path(source).is_file():
             raise SystemExit(f"--policy {item!r}: {source} is not a file")
         policies.append((name, source))
+    if not policies and not args.fit_epochs:
+        raise SystemExit("give at least one --policy NAME=CHECKPOINT, or --fit-epochs RUN ... with --dataset")
+    if args.fit_epochs and args.dataset is None:
+        raise SystemExit("--fit-epochs needs --dataset (the training sequences to fit)")
+    for run in args.fit_epochs:
+        if not (run / "best.ckpt").is_file():
+            raise SystemExit(f"--fit-epochs {run}: no best.ckpt (a run folder of the train stage)")
     dataset = None
     if args.dataset is not None:
         if not args.dataset.is_file():
             raise SystemExit(f"--dataset {args.dataset}: not a file")
         dataset = load_dataset(args.dataset)
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.fit_epochs:
+        epochs = fit_over_epochs(args.fit_epochs, dataset)
+        epochs.to_csv(args.out / "fit_epochs.csv", index=False, float_format="%.3f")
+        draw_fit_epochs(epochs, args.out / "fit_epochs.png")
+    if not policies:
+        return
     frames = [run_policy(name, source, params, args.conditions, args.lanes, args.trials, args.workers, args.batch_size)
               for name, source in policies]
     df = pd.concat(frames, ignore_index=True)
-    args.out.mkdir(parents=True, exist_ok=True)
     df.to_csv(args.out / "closing.csv", index=False, float_format="%.4f")
     table = summary_markdown(df)
     (args.out / "closing.md").write_text(table)

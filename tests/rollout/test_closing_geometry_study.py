@@ -145,3 +145,24 @@ def test_the_offline_fit_is_zero_for_the_sequence_itself_and_grows_with_an_offse
     opened = ds.commands[0].copy()
     opened[:, 4] = 0.017
     assert study.demo_close_step(opened) is None
+
+
+def test_the_study_runs_a_real_checkpoint_and_the_ideal_controller_end_to_end(tiny_checkpoint, tmp_path):
+    run = tiny_checkpoint.parent
+    dataset = run.parent / "proposed.npz"
+    out = tmp_path / "closing"
+    study.main(["--params", str(ROOT / "params.yaml"), "--policy", f"tiny={tiny_checkpoint}", "--policy", "ideal=ideal",
+                "--conditions", "step-50-100", "--lanes", "C", "--trials", "1", "--workers", "0",
+                "--dataset", str(dataset), "--fit-epochs", str(run), "--out", str(out)])
+    trials = pd.read_csv(out / "closing.csv")
+    assert list(trials.policy) == ["tiny", "ideal"]
+    ideal = trials[trials.policy == "ideal"].iloc[0]
+    # The ground-truth controller grasps, with the object centred between the fingers at closing.
+    assert ideal.success == 1 and abs(ideal.along_mm) < 5.0 and ideal.since_change_s > 0
+    fit = pd.read_csv(out / "fit.csv")
+    assert set(fit["mode"]) == {"teacher", "free"} and len(fit) == 2 * 3
+    epochs = pd.read_csv(out / "fit_epochs.csv")
+    saved = sorted((run / "epochs").glob("epoch-*.ckpt"))
+    assert len(epochs) == 2 * 3 * (len(saved) + 1) and set(epochs.epoch) == {-1, *(int(p.stem[6:]) for p in saved)}
+    for name in ("closing.png", "fit_epochs.png", "closing.md", "fit.md"):
+        assert (out / name).stat().st_size > 0
