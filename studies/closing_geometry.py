@@ -196,16 +196,16 @@ def draw(df: pd.DataFrame, path: Path, align_tolerance_mm: float) -> None:
             for failure, part in g.groupby("failure"):
                 if timing:
                     part = part[part.since_change_s.notna()]
-                    ax.scatter(part.since_change_s, part.along_mm, s=9, c=colours.get(failure, "k"), label=failure or "held")
+                    ax.scatter(part.since_change_s, part.along_mm, s=9, c=colours.get(failure, "k"))
                 else:
-                    ax.scatter(part.along_mm, part.across_mm, s=9, c=colours.get(failure, "k"), label=failure or "held")
+                    ax.scatter(part.along_mm, part.across_mm, s=9, c=colours.get(failure, "k"))
             if timing:
                 span = pd.to_numeric(g.since_change_s, errors="coerce").dropna()
                 if len(span):
                     t = np.linspace(0.0, float(span.max()), 20)
                     gain = pd.to_numeric(g.ignored_change_mm, errors="coerce") / span.reindex(g.index)
                     slope = float(gain.dropna().median()) if gain.notna().any() else 0.0
-                    ax.plot(t, slope * t, "k--", lw=1, label="change ignored")
+                    ax.plot(t, slope * t, "k--", lw=1)
                 ax.axhspan(-align_tolerance_mm, align_tolerance_mm, color="0.9", zorder=0)
                 ax.set_xlabel("closing - speed change [s]")
                 ax.set_ylabel("along belt [mm]")
@@ -217,9 +217,15 @@ def draw(df: pd.DataFrame, path: Path, align_tolerance_mm: float) -> None:
                 ax.set_ylabel("across [mm] (+ far side)")
                 ax.set_title(f"{policy}: {condition}  {int(g.success.sum())}/{len(g)}", fontsize=8)
             ax.tick_params(labelsize=7)
-    axes[0][0].legend(fontsize=6, loc="best")
-    fig.suptitle("Object minus fingertips at the judged closing (shaded: the along-belt alignment tolerance)", fontsize=9)
-    fig.tight_layout()
+    from matplotlib.lines import Line2D
+
+    present = [f for f in colours if f in set(df.failure)]
+    handles = [Line2D([], [], ls="", marker="o", ms=4, color=colours[f], label=f or "held") for f in present]
+    handles.append(Line2D([], [], ls="--", color="k", label="speed change ignored"))
+    fig.legend(handles=handles, loc="upper right", fontsize=7, ncol=len(handles))
+    fig.suptitle("Object minus fingertips at the judged closing (shaded: the along-belt alignment tolerance)",
+                 fontsize=9, x=0.3)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -278,6 +284,53 @@ def fit_markdown(df: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+def keypoint_resolution(name: str, source: str, slow_dir: Path, world: WorldConfig) -> list[dict[str, Any]]:
+    """Per slow demonstration: keypoint map size, median peak attention per keypoint, mm per pixel, read-out error."""
+    import torch
+
+    from movgrasp.analysis.attention import object_x
+    from movgrasp.data.episode import list_episodes, read_episode
+    from movgrasp.models import Policy
+    from movgrasp.models.encoders import KeypointEncoder, image_input
+
+    policy = Policy.from_checkpoint(source)
+    encoder = policy.model.encoder
+    if not isinstance(encoder, KeypointEncoder):
+        return []
+    rows = []
+    for path in list_episodes(slow_dir):
+        episode = read_episode(path)
+        images = episode.images
+        x_px = object_x(images) * (images.shape[2] - 1)
+        motion = np.diff(x_px)
+        moving = motion[np.abs(motion) > 0.3]  # steps on which the object moves in the image
+        step_mm = 1000.0 * world.belt_speed(float(episode.meta["belt_rpm"])) / float(episode.meta["fps"])
+        mm_per_px = step_mm / abs(float(np.median(moving))) if moving.size else float("nan")
+        with torch.inference_mode():
+            frames = image_input(torch.from_numpy(np.ascontiguousarray(images)))
+            features = policy.model.encode(frames).numpy().astype(np.float64)
+            maps = encoder.keypoint_maps(encoder.convs(frames))
+            f, k, h, w = maps.shape
+            peak = torch.softmax(maps.reshape(f, k, h * w) / encoder.softmax.temperature, dim=-1).max(-1).values.numpy()
+        seen = ~np.isnan(x_px)
+        design = np.column_stack([features[seen], np.ones(int(seen.sum()))])
+        coef, *_ = np.linalg.lstsq(design, x_px[seen], rcond=None)
+        rms_px = float(np.sqrt(np.mean((design @ coef - x_px[seen]) ** 2)))
+        rows.append({"policy": name, "demonstration": path.stem, "maps": f"{h}x{w}",
+                     "peak_weight": " ".join(f"{v:.2f}" for v in np.median(peak, axis=0)),
+                     "mm_per_px": mm_per_px, "readout_rms_px": rms_px, "readout_rms_mm": rms_px * mm_per_px})
+    return rows
+
+
+def keypoints_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    lines = ["| policy | demonstration | maps | median peak weight per keypoint | mm / px | object-x read-out error |",
+             "|---|---|---|---|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['policy']} | {r['demonstration']} | {r['maps']} | {r['peak_weight']} | {r['mm_per_px']:.2f} | "
+                     f"{r['readout_rms_px']:.2f} px = {r['readout_rms_mm']:.1f} mm |")
+    return "\n".join(lines) + "\n"
+
+
 def fit_over_epochs(runs: Sequence[Path], ds: SequenceDataset) -> pd.DataFrame:
     """:func:`dataset_fit` of every saved epoch and ``best`` of each run folder (``epoch`` -1: best)."""
     frames = []
@@ -328,12 +381,15 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--batch-size", type=int, default=10)
     ap.add_argument("--dataset", type=Path, help="a training dataset (npz): also the offline fit on its sequences")
+    ap.add_argument("--slow", type=Path, help="the slow demonstrations (data/raw/slow): the keypoints' resolution")
     ap.add_argument("--fit-epochs", type=Path, nargs="+", default=[], metavar="RUN",
                     help="run folders (models/<run>): the offline fit of each saved epoch (needs --dataset)")
+    ap.add_argument("--offline-only", action="store_true", help="only the parts without the twin (--dataset, --slow)")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
 
     params = yaml.safe_load(args.params.read_text())
+    world = WorldConfig.from_dict(params["world"])
     policies = []
     for item in args.policy:
         name, sep, source = item.partition("=")
@@ -349,33 +405,41 @@ def main(argv: Sequence[str] | None = None) -> None:
     for run in args.fit_epochs:
         if not (run / "best.ckpt").is_file():
             raise SystemExit(f"--fit-epochs {run}: no best.ckpt (a run folder of the train stage)")
-    dataset = None
-    if args.dataset is not None:
-        if not args.dataset.is_file():
-            raise SystemExit(f"--dataset {args.dataset}: not a file")
-        dataset = load_dataset(args.dataset)
+    if args.dataset is not None and not args.dataset.is_file():
+        raise SystemExit(f"--dataset {args.dataset}: not a file")
+    if args.slow is not None and not args.slow.is_dir():
+        raise SystemExit(f"--slow {args.slow}: not a folder")
+    trained = [(name, source) for name, source in policies if source != "ideal"]
     args.out.mkdir(parents=True, exist_ok=True)
-    if args.fit_epochs:
-        epochs = fit_over_epochs(args.fit_epochs, dataset)
-        epochs.to_csv(args.out / "fit_epochs.csv", index=False, float_format="%.3f")
-        draw_fit_epochs(epochs, args.out / "fit_epochs.png")
-    if not policies:
+
+    # Without the twin: the fit of the training sequences, per policy and per saved epoch; the keypoints.
+    if args.dataset is not None:
+        dataset = load_dataset(args.dataset)
+        if trained:
+            fit = pd.concat([dataset_fit(name, source, dataset) for name, source in trained], ignore_index=True)
+            fit.to_csv(args.out / "fit.csv", index=False, float_format="%.3f")
+            (args.out / "fit.md").write_text(fit_markdown(fit))
+            print(fit_markdown(fit))
+        if args.fit_epochs:
+            epochs = fit_over_epochs(args.fit_epochs, dataset)
+            epochs.to_csv(args.out / "fit_epochs.csv", index=False, float_format="%.3f")
+            draw_fit_epochs(epochs, args.out / "fit_epochs.png")
+    if args.slow is not None:
+        rows = [r for name, source in trained for r in keypoint_resolution(name, source, args.slow, world)]
+        (args.out / "keypoints.md").write_text(keypoints_markdown(rows))
+        print(keypoints_markdown(rows))
+    if not policies or args.offline_only:
         return
+
+    # In the twin: Table I's cells with Table I's trial seeds.
     frames = [run_policy(name, source, params, args.conditions, args.lanes, args.trials, args.workers, args.batch_size)
               for name, source in policies]
     df = pd.concat(frames, ignore_index=True)
     df.to_csv(args.out / "closing.csv", index=False, float_format="%.4f")
     table = summary_markdown(df)
     (args.out / "closing.md").write_text(table)
-    tolerance = 1000.0 * float(params["eval"]["labels"]["align_tolerance"])
-    draw(df, args.out / "closing.png", tolerance)
+    draw(df, args.out / "closing.png", 1000.0 * float(params["eval"]["labels"]["align_tolerance"]))
     print(table)
-    if dataset is not None:
-        fit = pd.concat([dataset_fit(name, source, dataset) for name, source in policies if source != "ideal"],
-                        ignore_index=True)
-        fit.to_csv(args.out / "fit.csv", index=False, float_format="%.3f")
-        (args.out / "fit.md").write_text(fit_markdown(fit))
-        print(fit_markdown(fit))
 
 
 if __name__ == "__main__":

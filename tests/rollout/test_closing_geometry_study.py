@@ -150,10 +150,12 @@ def test_the_offline_fit_is_zero_for_the_sequence_itself_and_grows_with_an_offse
 def test_the_study_runs_a_real_checkpoint_and_the_ideal_controller_end_to_end(tiny_checkpoint, tmp_path):
     run = tiny_checkpoint.parent
     dataset = run.parent / "proposed.npz"
+    slow = tmp_path / "slow"
+    _write_slow_demonstration(slow, dataset)
     out = tmp_path / "closing"
     study.main(["--params", str(ROOT / "params.yaml"), "--policy", f"tiny={tiny_checkpoint}", "--policy", "ideal=ideal",
                 "--conditions", "step-50-100", "--lanes", "C", "--trials", "1", "--workers", "0",
-                "--dataset", str(dataset), "--fit-epochs", str(run), "--out", str(out)])
+                "--dataset", str(dataset), "--fit-epochs", str(run), "--slow", str(slow), "--out", str(out)])
     trials = pd.read_csv(out / "closing.csv")
     assert list(trials.policy) == ["tiny", "ideal"]
     ideal = trials[trials.policy == "ideal"].iloc[0]
@@ -166,3 +168,21 @@ def test_the_study_runs_a_real_checkpoint_and_the_ideal_controller_end_to_end(ti
     assert len(epochs) == 2 * 3 * (len(saved) + 1) and set(epochs.epoch) == {-1, *(int(p.stem[6:]) for p in saved)}
     for name in ("closing.png", "fit_epochs.png", "closing.md", "fit.md"):
         assert (out / name).stat().st_size > 0
+    keypoints = (out / "keypoints.md").read_text().splitlines()
+    assert len(keypoints) == 3 and "| tiny | slow_00_A_050rpm_d00 | 16x32 |" in keypoints[2]
+    # The 50 rpm belt moves 10.5 mm per 0.1 s step; the twin's camera sees about 5 mm per pixel.
+    assert 3.0 < float(keypoints[2].split("|")[5]) < 7.0
+
+
+def _write_slow_demonstration(folder: Path, dataset: Path) -> None:
+    """The tiny dataset's first sequence (the ideal controller at 50 rpm, lane A) as a raw slow log."""
+    from movgrasp.data.dataset import load_dataset
+    from movgrasp.data.episode import Episode, write_episode
+
+    ds = load_dataset(dataset)
+    steps = int(ds.mask[0].sum())
+    folder.mkdir(parents=True)
+    write_episode(folder / "slow_00_A_050rpm_d00.npz", Episode(
+        images=ds.images(0)[:steps], joints=ds.joints[0, :steps], commands=ds.commands[0, :steps],
+        timestamps=np.arange(steps) / 10.0,
+        meta={"source": "sim", "lane": "A", "fps": 10, "belt_rpm": 50.0, "delay_steps": 0, "seed": 0}))
