@@ -369,6 +369,10 @@ train:
   image_loss_weight: 0.1
   key_step_weight: 0.0
   key_step_quantile: 0.9
+  closing_weight: 0.0
+  closing_window:
+  - 8
+  - 2
   val_dataset: test
   num_workers: 0
   num_threads: 1

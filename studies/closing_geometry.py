@@ -235,11 +235,14 @@ NEAR_CLOSE_STEPS = 5
 
 
 def demo_close_step(commands: np.ndarray) -> int | None:
-    """The first step whose gripper command is past the middle of its open -> closed swing."""
-    gripper = np.asarray(commands, dtype=np.float64)[:, 4]
-    if not gripper.min() < gripper[0]:
-        return None
-    return int(np.argmax(gripper < 0.5 * (gripper[0] + gripper.min())))
+    """The step at which a demonstration closes the gripper (the training loss's rule, ``close_steps``)."""
+    import torch
+
+    from movgrasp.models.batches import close_steps
+
+    c = torch.from_numpy(np.asarray(commands, dtype=np.float64)[None])
+    step = int(close_steps(c, torch.ones(c.shape[:2], dtype=torch.bool))[0])
+    return step if step >= 0 else None
 
 
 def sequence_fit(policy: Any, ds: SequenceDataset, i: int, mode: str) -> dict[str, Any]:

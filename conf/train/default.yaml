@@ -16,6 +16,8 @@ joint_loss_weight: 1.0
 image_loss_weight: 0.1   # next-frame loss weight (EIPL 0.1); only when models.<name>.predict_image
 key_step_weight: 0.0     # extra joint-loss weight of key steps (keyframe-focused imitation: 4 = weight 5); 0 = off (the paper)
 key_step_quantile: 0.9   # key steps: second difference of the commands above this quantile (the top 10 %)
+closing_weight: 0.0      # extra joint-loss weight of the steps around each sequence's gripper closing (4 = weight 5); 0 = off (the paper)
+closing_window: [8, 2]   # those steps: this many before the closing, and after it
 val_dataset: test        # validation every epoch on <paths.datasets>/<val_dataset>.npz
 num_workers: 0           # DataLoader workers, pinned (results differ between settings)
 num_threads: 1           # torch CPU threads, pinned (bits differ between counts; 1 is fastest on a shared 2-core CPU); 0 = torch default

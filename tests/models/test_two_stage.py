@@ -184,6 +184,38 @@ def test_key_steps_are_the_worst_extrapolated_steps():
     assert (w[0, 7:12] == 1.0).all() and (w[0, :2] == 1.0).all()  # steady motion; no second difference yet
 
 
+def test_closing_window_weighs_the_steps_around_each_closing():
+    from movgrasp.models.batches import close_steps, closing_window_weights
+
+    c = torch.zeros(3, 12, 5)
+    c[..., 4] = 0.02  # open
+    c[0, 6:, 4] = -0.01  # closes at step 6
+    c[2, 10:, 4] = -0.01  # "closes" at step 10, past its 9 real steps
+    mask = torch.ones(3, 12, dtype=torch.bool)
+    mask[2, 9:] = False
+    assert close_steps(c, mask).tolist() == [6, -1, -1]
+    w = closing_window_weights(c, mask, 4.0, before=3, after=1)
+    assert w[0].tolist() == [1.0] * 3 + [5.0] * 5 + [1.0] * 4  # steps 3..7
+    assert (w[1:] == 1.0).all()  # never closes (row 1), or only in its padding (row 2)
+
+
+def test_closing_weighting_changes_training_only_when_on(datasets_dir, tmp_path):
+    base = _train(datasets_dir, tmp_path / "a", PretrainConfig(), epochs=2)
+    weighted = train_model(
+        name="lstm", method="proposed", seed=0, model_cfg=tiny_model_config("lstm"),
+        train_cfg=TrainConfig(max_epochs=2, lr=0.01, checkpoint_every_n_epochs=1, closing_weight=4.0),
+        trainer_cfg=TrainerConfig(), train_path=datasets_dir / "proposed.npz",
+        val_path=datasets_dir / "test.npz", out_dir=tmp_path / "b",
+    )
+    assert weighted["val_loss"] != base["val_loss"]
+    assert train_config_from_mapping({"closing_window": [5, 0]}).closing_window == (5, 0)
+    for bad in ([5], [5, -1], [2.5, 1]):
+        with pytest.raises(ConfigError, match=r"train\.closing_window"):
+            train_config_from_mapping({"closing_window": bad})
+    with pytest.raises(ConfigError, match=r"train\.closing_weight"):
+        train_config_from_mapping({"closing_weight": -1.0})
+
+
 def test_key_step_weighting_changes_training_only_when_on(datasets_dir, tmp_path):
     base = _train(datasets_dir, tmp_path / "a", PretrainConfig(), epochs=2)
     weighted = train_model(

@@ -186,3 +186,12 @@ def _write_slow_demonstration(folder: Path, dataset: Path) -> None:
         images=ds.images(0)[:steps], joints=ds.joints[0, :steps], commands=ds.commands[0, :steps],
         timestamps=np.arange(steps) / 10.0,
         meta={"source": "sim", "lane": "A", "fps": 10, "belt_rpm": 50.0, "delay_steps": 0, "seed": 0}))
+
+
+def test_a_demonstration_closes_where_the_training_loss_says():
+    commands = np.zeros((12, 5))
+    commands[:, 4] = 0.02
+    commands[6:, 4] = -0.01
+    assert study.demo_close_step(commands) == 6
+    commands[:, 4] = 0.02
+    assert study.demo_close_step(commands) is None  # never closes

@@ -69,6 +69,43 @@ def key_step_weights(target: torch.Tensor, mask: torch.Tensor, weight: float, qu
     return 1.0 + weight * ((second > threshold) & real).to(target.dtype)
 
 
+#: The gripper's place in a joint vector: the last (``movgrasp.robot.base.JOINT_NAMES``).
+GRIPPER = -1
+
+
+def close_steps(commands: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """[B] the step at which each sequence closes the gripper; -1 where it never does.
+
+    ``commands`` [B, T, J] in joint units (the gripper opens at larger values). A sequence
+    closes at the first real step whose gripper command is past the middle of its swing from
+    the first command to the smallest one.
+    """
+    gripper = commands[..., GRIPPER]  # [B, T]
+    lowest = gripper.masked_fill(~mask, float("inf")).amin(dim=1)  # [B]
+    first = gripper[:, 0]
+    closed = (gripper < (0.5 * (first + lowest)).unsqueeze(1)) & mask  # [B, T]
+    step = closed.to(torch.int64).argmax(dim=1)  # the first True, 0 where none
+    return torch.where(closed.any(dim=1) & (lowest < first), step, torch.full_like(step, -1))
+
+
+def closing_window_weights(
+    commands: torch.Tensor, mask: torch.Tensor, weight: float, before: int, after: int
+) -> torch.Tensor:
+    """[B, T] weights: 1 + ``weight`` from ``before`` steps before each sequence's closing to ``after`` after it.
+
+    The steps that decide a grasp (the last of the approach and the closing itself) are about
+    a twentieth of a sequence; weighing them up makes the joint loss care where the hand is
+    when it closes. Sequences that never close weigh 1 throughout.
+    """
+    close = close_steps(commands, mask)  # [B]
+    t = torch.arange(commands.shape[1], device=commands.device).unsqueeze(0)  # [1, T]
+    c = close.unsqueeze(1)
+    window = (c >= 0) & (t >= c - before) & (t <= c + after) & mask
+    return 1.0 + weight * window.to(commands.dtype)
+
+
 __all__ = [
+    "close_steps",
+    "closing_window_weights",
     "masked_mse",
 ]

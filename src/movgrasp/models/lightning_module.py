@@ -30,7 +30,7 @@ import torch.nn.functional as F
 from movgrasp.configs import config_from_mapping
 from movgrasp.data.dataset import SequenceDataset
 from movgrasp.errors import CheckpointError, ConfigError, MovgraspError
-from movgrasp.models.batches import _GatherBatch, key_step_weights, masked_mse
+from movgrasp.models.batches import _GatherBatch, closing_window_weights, key_step_weights, masked_mse
 from movgrasp.models.checkpoint import (
     JOINT_INPUTS,
     META_KEY,
@@ -92,6 +92,11 @@ class TrainConfig:
     # closing) weigh 1 + key_step_weight in the joint loss; the rest 1. 0 = off (the paper).
     key_step_weight: float = 0.0
     key_step_quantile: float = 0.9  # steps above this quantile of the batch's second differences are key steps
+    # Closing-window weighting: the steps from closing_window[0] before each training
+    # sequence's gripper closing to closing_window[1] after it weigh 1 + closing_weight in
+    # the joint loss (they decide the grasp, and are a twentieth of the data); 0 = off (the paper).
+    closing_weight: float = 0.0
+    closing_window: tuple[int, int] = (8, 2)
     val_dataset: str = "test"  # validation set: data/datasets/<val_dataset>.npz
     num_workers: int = 0  # DataLoader workers; pinned because results differ between settings
     # torch CPU threads. Pinned: results differ in the last bits between thread counts,
@@ -128,12 +133,16 @@ class TrainConfig:
             "joint_loss_weight": self.joint_loss_weight,
             "image_loss_weight": self.image_loss_weight,
             "key_step_weight": self.key_step_weight,
+            "closing_weight": self.closing_weight,
             "num_workers": self.num_workers,
             "num_threads": self.num_threads,
         }
         for name, value in nonneg.items():
             if not value >= 0:
                 raise ConfigError(f"{k}.{name}: {value} must be >= 0")
+        window = self.closing_window
+        if len(window) != 2 or not all(isinstance(n, int) and n >= 0 for n in window):
+            raise ConfigError(f"{k}.closing_window: {list(window)} must be two step counts >= 0 (before, after the closing)")
         if not 0.0 < self.key_step_quantile < 1.0:
             raise ConfigError(f"{k}.key_step_quantile: {self.key_step_quantile} must lie in (0, 1)")
         if not 0.0 <= self.input_mixing <= 1.0:
@@ -235,6 +244,9 @@ class MotionLightningModule(pl.LightningModule):
         step_weight = None
         if train and cfg.key_step_weight > 0:
             step_weight = key_step_weights(target, mask, cfg.key_step_weight, cfg.key_step_quantile)
+        if train and cfg.closing_weight > 0:
+            closing = closing_window_weights(batch["commands"], mask, cfg.closing_weight, *cfg.closing_window)
+            step_weight = closing if step_weight is None else step_weight * closing
         joint_loss = masked_mse(out.joints, target, mask, step_weight)
         result = {"joint_loss": joint_loss, "loss": cfg.joint_loss_weight * joint_loss}
         if out.images is not None:
