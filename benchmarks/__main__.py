@@ -23,8 +23,6 @@ import traceback
 from pathlib import Path
 from typing import Any, Callable
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 SECTIONS = ("world", "augment", "train", "policy", "episode", "lockstep", "eval", "repro")
 
 

@@ -6,7 +6,6 @@ the user can fix become one line on stderr and exit status 2, never a traceback.
 
 from __future__ import annotations
 
-import os
 import sys
 from typing import Callable, TypeVar
 
@@ -21,7 +20,6 @@ def run_stage(stage: str, body: Callable[[], T]) -> T:
 
     from movgrasp.errors import MovgraspError
 
-    os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         return body()
     except (MovgraspError, OmegaConfBaseException) as exc:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from importlib import resources
 
 import gymnasium as gym
@@ -12,7 +14,7 @@ import pytest
 
 from movgrasp.errors import ConfigError
 from movgrasp.vocabulary import CONDITIONS
-from movgrasp.world import ENV_ID, OBJECTS, BeltProfile, ConveyorGraspEnv, WorldConfig
+from movgrasp.world import ENV_ID, OBJECTS, BeltProfile, ConveyorGraspEnv, WorldConfig, register_env
 from movgrasp.world.kinematics import forward, inverse_down
 
 INFO_KEYS = {
@@ -78,7 +80,11 @@ def test_random_control_zero_warnings(env):
 def test_env_checker_and_registration():
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make(ENV_ID)
+    # Importing the twin registers nothing (a fresh interpreter: another test may have registered).
+    probe = "import gymnasium, movgrasp.world as w; print(w.ENV_ID in gymnasium.registry)"
+    assert subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.strip() == "False"
+    env = gym.make(register_env())
+    assert register_env() == ENV_ID  # registering again is harmless
     check_env(env.unwrapped, skip_render_check=False)
     obs, info = env.reset(seed=3)
     assert obs["image"].shape == (64, 128, 3) and obs["image"].dtype == np.uint8

@@ -1,11 +1,13 @@
 """MuJoCo twin of the paper's conveyor-grasp setup (scene, belt profiles, objects, env).
 
-Importing this package registers ``movgrasp/ConveyorGrasp-v0`` with Gymnasium and sets
-``MUJOCO_GL=egl`` (headless rendering) unless it is set already: MuJoCo reads it once, when
-``mujoco`` is first imported, and every module of ours that imports ``mujoco`` lies in this
-package or is imported only from it (``robot.mujoco_robot``, by ``env``), so this is the one
-library place that runs early enough, also for ``python -m movgrasp.world.figures`` and for
-evaluation workers. The stages set it too, in :func:`movgrasp.stage.run_stage`.
+Importing this package sets ``MUJOCO_GL=egl`` (headless rendering) unless it is set already:
+MuJoCo reads it once, when ``mujoco`` is first imported, and every module of ours that imports
+``mujoco`` lies in this package or is imported only from it (``robot.mujoco_robot``, by
+``env``), so this is the one library place that runs early enough, for the stages, for
+``python -m movgrasp.world.figures`` and for evaluation workers alike.
+
+The Gymnasium id ``movgrasp/ConveyorGrasp-v0`` is registered by :func:`register_env`, not by
+the import: ``gymnasium.make(register_env(), ...)``.
 """
 
 from __future__ import annotations
@@ -22,8 +24,13 @@ from movgrasp.world.objects import OBJECTS, ObjectSpec  # noqa: E402
 from movgrasp.world.profiles import BeltProfile  # noqa: E402
 
 ENV_ID = "movgrasp/ConveyorGrasp-v0"
-if ENV_ID not in _gym.registry:
-    _gym.register(id=ENV_ID, entry_point="movgrasp.world.env:ConveyorGraspEnv")
+
+
+def register_env() -> str:
+    """Register :class:`ConveyorGraspEnv` with Gymnasium as ``ENV_ID`` (once) and return the id."""
+    if ENV_ID not in _gym.registry:
+        _gym.register(id=ENV_ID, entry_point="movgrasp.world.env:ConveyorGraspEnv")
+    return ENV_ID
 
 __all__ = [
     "BeltProfile",
@@ -32,4 +39,5 @@ __all__ = [
     "OBJECTS",
     "ObjectSpec",
     "WorldConfig",
+    "register_env",
 ]
