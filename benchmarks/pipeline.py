@@ -32,7 +32,8 @@ import numpy as np
 
 from benchmarks import repeat, summarize
 from movgrasp.data.augmentation import AugmentConfig
-from movgrasp.data.dataset import build_dataset, load_sources, save_dataset
+from movgrasp.data.building import build_dataset, load_sources
+from movgrasp.data.dataset import save_dataset
 from movgrasp.data.episode import write_episode
 from movgrasp.models import ModelConfig, TrainConfig, TrainerConfig
 from movgrasp.rollout.loop import LoopConfig, run_trial

@@ -20,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from movgrasp.analysis.augmentation_figure import plot_augmentation
 from movgrasp.data.augmentation import AugmentConfig, augment_config_from_dict
-from movgrasp.data.dataset import build_datasets, write_datasets
+from movgrasp.data.building import build_datasets, write_datasets
 from movgrasp.data.episode import read_episode
 from movgrasp.stage import output_root, run_stage
 

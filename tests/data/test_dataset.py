@@ -20,17 +20,8 @@ import numpy as np
 import pytest
 
 from movgrasp.data.augmentation import AugmentConfig, DatasetSpec
-from movgrasp.data.dataset import (
-    KEYS,
-    SequenceDataset,
-    SourceSet,
-    build_dataset,
-    build_datasets,
-    load_dataset,
-    load_sources,
-    save_dataset,
-    write_datasets,
-)
+from movgrasp.data.building import SourceSet, build_dataset, build_datasets, load_sources, write_datasets
+from movgrasp.data.dataset import KEYS, SequenceDataset, load_dataset, save_dataset
 from movgrasp.data.episode import Episode, write_episode
 from movgrasp.errors import ConfigError, DataFormatError, UpstreamMissingError
 

@@ -24,8 +24,11 @@ import pytest
 
 from movgrasp.data import lerobot
 from movgrasp.data.augmentation import AugmentConfig, DatasetSpec
-from movgrasp.data.dataset import build_datasets, load_dataset, write_datasets
+from movgrasp.data.building import build_datasets, write_datasets
+from movgrasp.data.dataset import load_dataset
 from movgrasp.data.episode import Episode, list_episodes, read_episode, write_episode
+from movgrasp.data.lerobot.api import _quiet
+from movgrasp.data.lerobot.importer import _to_uint8_hwc
 from movgrasp.extras import MissingExtraError
 
 pytest.importorskip("ledataset.datasets", reason="the 'lerobot' extra is not installed (make setup installs it)")
@@ -73,7 +76,7 @@ def write_foreign(root: Path, *, fps: int = 30, frames: int = 45, episodes: int 
     features["action"] = {"dtype": "float32", "shape": (state_dim,), "names": names}
     rng = np.random.default_rng(7)
     out = {"state": [], "action": [], "images": []}
-    with lerobot._quiet():
+    with _quiet():
         ds = api.LeRobotDataset.create("test/foreign", fps=fps, features=features, root=root, robot_type="so100",
                                        use_videos=False, video_backend="pyav")
         for _ in range(episodes):
@@ -117,7 +120,7 @@ def test_exported_dataset_reads_back_with_lerobot(raw_dir: Path, tmp_path: Path)
     assert item["episode_index"].item() == 1 and item["task"] == lerobot.ExportConfig().task
     assert np.array_equal(item[lerobot.STATE_KEY].numpy(), logs[1].joints[5])
     assert np.array_equal(item[lerobot.ACTION_KEY].numpy(), logs[1].commands[5])
-    assert np.array_equal(lerobot._to_uint8_hwc(item[lerobot.CAMERA_KEY][None])[0], logs[1].images[5])
+    assert np.array_equal(_to_uint8_hwc(item[lerobot.CAMERA_KEY][None])[0], logs[1].images[5])
     assert item[lerobot.AUGMENTATION_KEY].tolist() == [1.0, 0.0]
 
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from movgrasp.data.augmentation import AugmentConfig, DatasetSpec
-from movgrasp.data.dataset import build_datasets, load_dataset, save_dataset
+from movgrasp.data.building import build_datasets
+from movgrasp.data.dataset import load_dataset, save_dataset
 from movgrasp.data.episode import Episode, write_episode
 from movgrasp.errors import DataFormatError
 from movgrasp.rollout.loop import TrialLog

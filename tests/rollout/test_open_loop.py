@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from movgrasp.data.augmentation import AugmentConfig, DatasetSpec
-from movgrasp.data.dataset import build_datasets
+from movgrasp.data.building import build_datasets
 from movgrasp.data.episode import Episode, write_episode
 from movgrasp.rollout.open_loop import replay_specs
 
