@@ -132,7 +132,11 @@ def test_checkpoint_that_does_not_fit_the_world_is_refused(tmp_path, change, mes
     (lambda r: r.update(max_step_change=[0.1, 0.1]), "max_step_change"),
     (lambda r: r.update(workers=-1), "eval.workers"),
     (lambda r: r.update(video_format="avi"), "eval.video_format"),
-    (lambda r: r.update(colour="red"), "eval.colour: unknown key"),
+    (lambda r: r.update(colour="red"), r"eval: unknown keys \['colour'\]"),
+    (lambda r: r.update(video_fps=0), r"eval.video_fps: expected an integer >= 1, got 0"),
+    (lambda r: r["labels"].update(reach_radius="abc"), r"eval.labels.reach_radius: expected a number, got 'abc'"),
+    (lambda r: r["labels"].update(colour="red"), r"eval.labels: unknown keys \['colour'\]"),
+    (lambda r: r["tasks"]["table1"].pop("trials"), r"eval.tasks.table1.trials: missing"),
 ])
 def test_bad_eval_config_is_refused_before_anything_is_written(tmp_path, edit, message):
     raw = copy.deepcopy(small_conf())

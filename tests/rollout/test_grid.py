@@ -83,5 +83,5 @@ def test_unknown_task_key_is_refused(conf):
 
     c = copy.deepcopy(conf)
     c["tasks"]["table1"]["trails"] = 3
-    with pytest.raises(ConfigError, match="eval.tasks.table1: unknown key"):
+    with pytest.raises(ConfigError, match=r"eval\.tasks\.table1: unknown keys \[.trails.\]"):
         grid_from(c)

@@ -7,12 +7,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from movgrasp.configs import config_from_mapping
 from movgrasp.errors import ConfigError
-from movgrasp.rollout.grid import GridConfig, parse_grid
+from movgrasp.rollout.grid import GridConfig, GridSettings, parse_grid
 from movgrasp.rollout.labels import LabelConfig
 from movgrasp.rollout.loop import LoopConfig
 from movgrasp.rollout.vector import VectorConfig
-from movgrasp.vocabulary import TAUGHT_LANES, run_name
+from movgrasp.vocabulary import run_name
 
 
 VIDEO_FORMATS = ("gif", "mp4")
@@ -89,20 +90,44 @@ class RunInfo:
         return run_name(self.method, self.model, self.seed)
 
 
-_EVAL_KEYS = {
-    "seed_base", "run_tasks", "objects", "taught_lanes", "workers", "batch_size", "max_step_change",
-    "record_images", "video_format", "video_fps", "labels", "tasks", "torch_threads", "event_lead_s", "record",
-}
+@dataclass(frozen=True)
+class EvalSettings(GridSettings):
+    """The ``eval`` mapping as ``conf/eval/default.yaml`` writes it (types only): the grid's keys
+    (:class:`~movgrasp.rollout.grid.GridSettings`) and those of the loop, the workers, the labels,
+    the media and the events. :func:`eval_config_from_mapping` checks the values and builds the
+    :class:`EvalConfig`; ``checkpoint`` is the stages' own key, taken off before."""
+
+    workers: int = VectorConfig.workers
+    batch_size: int = VectorConfig.batch_size
+    max_step_change: tuple[float, ...] = LoopConfig.max_step_change
+    record_images: bool = MediaConfig.record_images
+    video_format: str = MediaConfig.video_format
+    video_fps: int = MediaConfig.video_fps
+    record: str = MediaConfig.record
+    #: The failure labels' distances and step counts (:class:`LabelConfig`'s fields); null: its defaults.
+    labels: LabelConfig | None = None
+    event_lead_s: tuple[float, float] = EventConfig.lead_s
+    torch_threads: int = VectorConfig.torch_threads
 
 
-def _number(value: Any, key: str, positive: bool = True) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or (positive and value <= 0):
+def _positive(value: float, key: str) -> float:
+    if not np.isfinite(value) or value <= 0:
         raise ConfigError(f"{key}: expected a positive number, got {value!r}")
-    return float(value)
+    return value
+
+
+def _checked_labels(labels: LabelConfig, key: str) -> LabelConfig:
+    # Step counts >= 1, distances positive (their types checked by config_from_mapping).
+    for name, value in asdict(labels).items():
+        if isinstance(value, int) and value < 1:
+            raise ConfigError(f"{key}.{name}: expected an integer >= 1, got {value!r}")
+        if isinstance(value, float):
+            _positive(value, f"{key}.{name}")
+    return labels
 
 
 def eval_config_from_mapping(raw: Mapping[str, Any], key: str = "eval", world: Any = None) -> EvalConfig:
-    """Parse the composed ``eval`` mapping; unknown keys and bad values name their key.
+    """Parse the composed ``eval`` mapping (:class:`EvalSettings`); unknown keys and bad values name their key.
 
     ``world`` (a :class:`movgrasp.world.WorldConfig`; default: its defaults) is the world the trials
     will run in: its ``lanes`` and ``rpm_limits`` bound the positions and speeds a task may list.
@@ -111,63 +136,23 @@ def eval_config_from_mapping(raw: Mapping[str, Any], key: str = "eval", world: A
         from movgrasp.world.config import WorldConfig
 
         world = WorldConfig()
-    if not isinstance(raw, Mapping):
-        raise ConfigError(f"{key}: expected a mapping, got {raw!r}")
-    unknown = sorted(set(raw) - _EVAL_KEYS)
-    if unknown:
-        raise ConfigError(f"{key}.{unknown[0]}: unknown key (allowed: {', '.join(sorted(_EVAL_KEYS))})")
-    grid = parse_grid(
-        raw.get("tasks", {}),
-        raw.get("run_tasks", ["table1"]),
-        raw.get("objects", ["red_cylinder"]),
-        raw.get("seed_base", 100000),
-        raw.get("taught_lanes", list(TAUGHT_LANES)),
-        lanes_y=world.lanes,
-        rpm_limits=world.rpm_limits,
-    )
-    change = raw.get("max_step_change", list(LoopConfig.max_step_change))
-    if isinstance(change, (str, bytes)) or not hasattr(change, "__iter__"):
-        raise ConfigError(f"{key}.max_step_change: expected a list of numbers, got {change!r}")
-    change = tuple(_number(v, f"{key}.max_step_change[{i}]") for i, v in enumerate(change))
-    record = raw.get("record_images", True)
-    if not isinstance(record, bool):
-        raise ConfigError(f"{key}.record_images: expected true or false, got {record!r}")
-    loop = LoopConfig(max_step_change=change, record_images=record)
-    vector = VectorConfig(
-        workers=raw.get("workers", 2), batch_size=raw.get("batch_size", 20), torch_threads=raw.get("torch_threads", 1)
-    ).validate()
-    labels_raw = raw.get("labels", {}) or {}
-    if not isinstance(labels_raw, Mapping):
-        raise ConfigError(f"{key}.labels: expected a mapping, got {labels_raw!r}")
-    label_fields = set(LabelConfig.__dataclass_fields__)
-    bad = sorted(set(labels_raw) - label_fields)
-    if bad:
-        raise ConfigError(f"{key}.labels.{bad[0]}: unknown key (allowed: {', '.join(sorted(label_fields))})")
-    label_values: dict[str, Any] = {}
-    for name, value in labels_raw.items():
-        if isinstance(LabelConfig.__dataclass_fields__[name].default, int):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"{key}.labels.{name}: expected an integer >= 1, got {value!r}")
-            label_values[name] = int(value)
-        else:
-            label_values[name] = _number(value, f"{key}.labels.{name}")
-    labels = LabelConfig(**label_values)
-    video_format = raw.get("video_format", "gif")
-    if video_format not in VIDEO_FORMATS:
-        raise ConfigError(f"{key}.video_format: {video_format!r} (allowed: {', '.join(VIDEO_FORMATS)})")
-    fps = raw.get("video_fps", 10)
-    if isinstance(fps, bool) or not isinstance(fps, int) or fps < 1:
-        raise ConfigError(f"{key}.video_fps: expected an integer >= 1, got {fps!r}")
-    recording = raw.get("record", "none")
-    if recording not in RECORD_FORMATS:
-        raise ConfigError(f"{key}.record: {recording!r} (allowed: {', '.join(RECORD_FORMATS)})")
-    if recording != "none" and not record:
-        raise ConfigError(f"{key}.record: {recording} records the trials the videos show; set {key}.record_images=true")
-    media = MediaConfig(record_images=record, video_format=video_format, video_fps=fps, record=recording)
-    lead = raw.get("event_lead_s", list(EventConfig.lead_s))
-    if isinstance(lead, (str, bytes)) or not hasattr(lead, "__len__") or len(lead) != 2:
-        raise ConfigError(f"{key}.event_lead_s: expected [low, high] in seconds, got {lead!r}")
-    lo, hi = (_number(v, f"{key}.event_lead_s") for v in lead)
+    s = config_from_mapping(EvalSettings, raw, key)
+    grid = parse_grid(s.tasks, s.run_tasks, s.objects, s.seed_base, s.taught_lanes,
+                      lanes_y=world.lanes, rpm_limits=world.rpm_limits)
+    change = tuple(_positive(v, f"{key}.max_step_change[{i}]") for i, v in enumerate(s.max_step_change))
+    loop = LoopConfig(max_step_change=change, record_images=s.record_images)
+    vector = VectorConfig(workers=s.workers, batch_size=s.batch_size, torch_threads=s.torch_threads).validate()
+    labels = _checked_labels(LabelConfig() if s.labels is None else s.labels, f"{key}.labels")
+    if s.video_format not in VIDEO_FORMATS:
+        raise ConfigError(f"{key}.video_format: {s.video_format!r} (allowed: {', '.join(VIDEO_FORMATS)})")
+    if s.video_fps < 1:
+        raise ConfigError(f"{key}.video_fps: expected an integer >= 1, got {s.video_fps!r}")
+    if s.record not in RECORD_FORMATS:
+        raise ConfigError(f"{key}.record: {s.record!r} (allowed: {', '.join(RECORD_FORMATS)})")
+    if s.record != "none" and not s.record_images:
+        raise ConfigError(f"{key}.record: {s.record} records the trials the videos show; set {key}.record_images=true")
+    media = MediaConfig(record_images=s.record_images, video_format=s.video_format, video_fps=s.video_fps, record=s.record)
+    lo, hi = (_positive(v, f"{key}.event_lead_s") for v in s.event_lead_s)
     if hi < lo:
         raise ConfigError(f"{key}.event_lead_s: expected low <= high, got {[lo, hi]}")
     events = EventConfig(lead_s=(lo, hi))
@@ -176,6 +161,7 @@ def eval_config_from_mapping(raw: Mapping[str, Any], key: str = "eval", world: A
 
 __all__ = [
     "EvalConfig",
+    "EvalSettings",
     "EventConfig",
     "MediaConfig",
     "RunInfo",

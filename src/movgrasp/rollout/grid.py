@@ -31,9 +31,10 @@ evaluation range (``seed_base`` = 100000 by default), apart from the teaching se
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Iterable, Mapping, Sequence
 
+from movgrasp.configs import config_from_mapping
 from movgrasp.errors import ConfigError
 from movgrasp.vocabulary import CONDITIONS, LANES, TASKS, TAUGHT_LANES, condition_rpms
 
@@ -178,10 +179,39 @@ class GridConfig:
     taught_y: tuple[float, ...] = ()
 
 
-def _names(value: Any, key: str) -> tuple[str, ...]:
-    if isinstance(value, str) or not isinstance(value, Iterable):
-        raise ConfigError(f"{key}: expected a list of names, got {value!r}")
-    names = tuple(str(v) for v in value)
+@dataclass(frozen=True)
+class TaskSettings:
+    """One ``eval.tasks.<name>`` mapping as ``conf/eval/default.yaml`` writes it (types only;
+    :func:`parse_task` checks its names and ranges and builds the :class:`TaskSpec`)."""
+
+    conditions: tuple[str, ...]
+    #: Lane letters and positions in metres, or a span ``{from: A, to: E, count: 9}``: checked by
+    #: :func:`_lanes`, as a list or a mapping whose key ``from`` is no dataclass field name.
+    lanes: Any
+    objects: tuple[str, ...]
+    trials: int
+    events: tuple[str, ...] = ("none",)
+    episode_steps: int = 140
+    models: tuple[str, ...] | None = None
+
+
+@dataclass(frozen=True)
+class GridSettings:
+    """The grid's keys of the ``eval`` mapping as ``conf/eval/default.yaml`` writes them (types only;
+    :func:`parse_grid` checks their names and ranges and builds the :class:`GridConfig`)."""
+
+    seed_base: int = 100000
+    run_tasks: tuple[str, ...] = ("table1",)
+    objects: tuple[str, ...] = ("red_cylinder",)
+    taught_lanes: tuple[str, ...] = TAUGHT_LANES
+    #: Task name -> its :class:`TaskSettings` mapping, typed by :func:`parse_task` once the name is
+    #: checked (an unknown task is named as such, not by the keys its settings lack).
+    tasks: dict[str, Any] = field(default_factory=dict)
+
+
+def _names(names: Sequence[str], key: str) -> tuple[str, ...]:
+    # A list of names (its type checked by config_from_mapping): at least one, none twice.
+    names = tuple(names)
     if not names:
         raise ConfigError(f"{key}: the list is empty; give at least one name")
     if len(set(names)) != len(names):
@@ -195,7 +225,7 @@ def _check_allowed(names: Iterable[str], allowed: Sequence[str], key: str) -> No
             raise ConfigError(f"{key}: unknown name {name!r} (allowed: {', '.join(allowed)})")
 
 
-def _conditions(value: Any, rpm_limits: Sequence[float], key: str) -> tuple[str, ...]:
+def _conditions(value: Sequence[str], rpm_limits: Sequence[float], key: str) -> tuple[str, ...]:
     conditions = _names(value, key)
     low, high = (float(v) for v in rpm_limits)
     for name in conditions:
@@ -252,14 +282,14 @@ def _positive_int(value: Any, key: str, minimum: int = 1) -> int:
 
 def parse_task(
     name: str,
-    raw: Mapping[str, Any],
+    raw: Mapping[str, Any] | TaskSettings,
     objects: Sequence[str],
     *,
     lanes_y: Mapping[str, float],
     rpm_limits: Sequence[float],
     prefix: str = "eval.tasks",
 ) -> TaskSpec:
-    """Build a :class:`TaskSpec` from its config mapping; every name is checked.
+    """Build a :class:`TaskSpec` from its config mapping (:class:`TaskSettings`); every name is checked.
 
     ``lanes`` is a list of lane letters and positions in metres, or ``{from: A, to: E, count: 9}``:
     ``count`` positions evenly from one lane's centre line to another's (to 0.1 mm).
@@ -271,31 +301,23 @@ def parse_task(
     key = f"{prefix}.{name}"
     if name not in TASKS:
         raise ConfigError(f"{key}: unknown task {name!r} (allowed: {', '.join(TASKS)})")
-    if not isinstance(raw, Mapping):
-        raise ConfigError(f"{key}: expected a mapping, got {raw!r}")
-    allowed_keys = {"conditions", "lanes", "objects", "events", "trials", "episode_steps", "models"}
-    extra = sorted(set(raw) - allowed_keys)
-    if extra:
-        raise ConfigError(f"{key}: unknown key(s) {extra} (allowed: {', '.join(sorted(allowed_keys))})")
-    missing = sorted({"conditions", "lanes", "objects", "trials"} - set(raw))
-    if missing:
-        raise ConfigError(f"{key}: missing key(s) {missing}")
-    conditions = _conditions(raw["conditions"], rpm_limits, f"{key}.conditions")
-    lanes = _lanes(raw["lanes"], lanes_y, f"{key}.lanes")
-    task_objects = _names(raw["objects"], f"{key}.objects")
+    s = config_from_mapping(TaskSettings, raw, key)
+    conditions = _conditions(s.conditions, rpm_limits, f"{key}.conditions")
+    lanes = _lanes(s.lanes, lanes_y, f"{key}.lanes")
+    task_objects = _names(s.objects, f"{key}.objects")
     _check_allowed(task_objects, objects, f"{key}.objects")
-    events = _names(raw.get("events", ["none"]), f"{key}.events")
+    events = _names(s.events, f"{key}.events")
     _check_allowed(events, EVENTS, f"{key}.events")
-    trials = _positive_int(raw["trials"], f"{key}.trials")
+    trials = _positive_int(s.trials, f"{key}.trials")
     if trials > MAX_TRIALS_PER_CELL:
         raise ConfigError(f"{key}.trials: at most {MAX_TRIALS_PER_CELL} trials per cell, got {trials}")
-    steps = _positive_int(raw.get("episode_steps", 140), f"{key}.episode_steps", minimum=2)
-    models = None if raw.get("models") is None else _names(raw["models"], f"{key}.models")
+    steps = _positive_int(s.episode_steps, f"{key}.episode_steps", minimum=2)
+    models = None if s.models is None else _names(s.models, f"{key}.models")
     return TaskSpec(name, conditions, lanes, task_objects, events, trials, steps, models)
 
 
 def parse_grid(
-    tasks: Mapping[str, Mapping[str, Any]],
+    tasks: Mapping[str, Mapping[str, Any] | TaskSettings],
     run_tasks: Sequence[str],
     objects: Sequence[str],
     seed_base: int = 100000,
@@ -306,27 +328,29 @@ def parse_grid(
 ) -> GridConfig:
     """Parse ``eval.tasks`` / ``eval.run_tasks`` / ``eval.objects`` into a :class:`GridConfig`.
 
+    The values' types are checked as :class:`GridSettings` (values already typed, e.g. those of an
+    ``EvalSettings``, pass unchanged); each task's as :class:`TaskSettings` by :func:`parse_task`.
     ``lanes_y`` and ``rpm_limits`` are the world's (``world.lanes``, ``world.rpm_limits``): they bound
     the speeds and positions a task may list and place the taught lanes.
     """
-    catalogue = _names(objects, "eval.objects")
+    given = {"seed_base": seed_base, "run_tasks": run_tasks, "objects": objects, "taught_lanes": taught_lanes, "tasks": tasks}
+    s = config_from_mapping(GridSettings, given, "eval")
+    catalogue = _names(s.objects, "eval.objects")
     if len(catalogue) > MAX_OBJECTS:
         raise ConfigError(f"eval.objects: at most {MAX_OBJECTS} objects, got {len(catalogue)}")
-    selected = _names(run_tasks, "eval.run_tasks")
+    selected = _names(s.run_tasks, "eval.run_tasks")
     _check_allowed(selected, TASKS, "eval.run_tasks")
-    if not isinstance(tasks, Mapping):
-        raise ConfigError(f"eval.tasks: expected a mapping of task name -> settings, got {tasks!r}")
     for name in selected:
-        if name not in tasks:
+        if name not in s.tasks:
             raise ConfigError(f"eval.run_tasks: task {name!r} has no settings under eval.tasks")
-    parsed = {name: parse_task(name, tasks[name], catalogue, lanes_y=lanes_y, rpm_limits=rpm_limits) for name in tasks}
-    if isinstance(seed_base, bool) or not isinstance(seed_base, int) or seed_base < 100000:
+    parsed = {name: parse_task(name, raw, catalogue, lanes_y=lanes_y, rpm_limits=rpm_limits) for name, raw in s.tasks.items()}
+    if s.seed_base < 100000:
         raise ConfigError(
-            f"eval.seed_base: expected an integer >= 100000 (evaluation seeds stay apart from teaching seeds), got {seed_base!r}"
+            f"eval.seed_base: expected an integer >= 100000 (evaluation seeds stay apart from teaching seeds), got {s.seed_base!r}"
         )
-    taught = _names(taught_lanes, "eval.taught_lanes")
+    taught = _names(s.taught_lanes, "eval.taught_lanes")
     _check_allowed(taught, LANES, "eval.taught_lanes")
-    return GridConfig(parsed, selected, int(seed_base), catalogue, taught, tuple(float(lanes_y[lane]) for lane in taught))
+    return GridConfig(parsed, selected, s.seed_base, catalogue, taught, tuple(float(lanes_y[lane]) for lane in taught))
 
 
 def for_model(grid: GridConfig, model: str, known_models: Sequence[str] | None = None) -> GridConfig:
@@ -375,7 +399,7 @@ def build_trials(grid: GridConfig) -> list[TrialSpec]:
 
 
 __all__ = [
-    "EVENTS", "GridConfig", "TaskSpec", "TrialSpec",
+    "EVENTS", "GridConfig", "GridSettings", "TaskSettings", "TaskSpec", "TrialSpec",
     "TAUGHT_TOLERANCE_M", "build_trials", "condition_group", "for_model", "parse_grid", "parse_task", "position_label",
     "positions_of", "trial_seed",
 ]
