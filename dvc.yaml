@@ -22,7 +22,6 @@ stages:
       - src/movgrasp/world/__init__.py
       - src/movgrasp/world/config.py
       - src/movgrasp/world/env.py
-      - src/movgrasp/world/figures.py
       - src/movgrasp/world/kinematics.py
       - src/movgrasp/world/objects.py
       - src/movgrasp/world/profiles.py
@@ -173,7 +172,9 @@ stages:
         - src/movgrasp/world/assets
         - src/movgrasp/models
         - src/movgrasp/data
-        - src/movgrasp/teleop
+        - src/movgrasp/teleop/__init__.py
+        - src/movgrasp/teleop/ideal.py
+        - src/movgrasp/teleop/operator.py
         - src/movgrasp/robot/__init__.py
         - src/movgrasp/robot/base.py
         - src/movgrasp/robot/mujoco_robot.py
@@ -229,7 +230,9 @@ stages:
         - src/movgrasp/world/assets
         - src/movgrasp/models
         - src/movgrasp/data
-        - src/movgrasp/teleop
+        - src/movgrasp/teleop/__init__.py
+        - src/movgrasp/teleop/ideal.py
+        - src/movgrasp/teleop/operator.py
         - src/movgrasp/robot/__init__.py
         - src/movgrasp/robot/base.py
         - src/movgrasp/robot/mujoco_robot.py
@@ -280,7 +283,9 @@ stages:
       - src/movgrasp/world/assets
       - src/movgrasp/models
       - src/movgrasp/data
-      - src/movgrasp/teleop
+      - src/movgrasp/teleop/__init__.py
+      - src/movgrasp/teleop/ideal.py
+      - src/movgrasp/teleop/operator.py
       - src/movgrasp/robot/__init__.py
       - src/movgrasp/robot/base.py
       - src/movgrasp/robot/mujoco_robot.py
@@ -322,11 +327,6 @@ stages:
       - src/movgrasp/analysis/trials.py
       - src/movgrasp/models
       - src/movgrasp/data
-      - src/movgrasp/rollout/__init__.py
-      - src/movgrasp/rollout/grid.py
-      - src/movgrasp/rollout/labels.py
-      - src/movgrasp/rollout/loop.py
-      - src/movgrasp/rollout/vector.py
       - src/movgrasp/analysis/choices.py
       - results
       - models

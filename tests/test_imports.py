@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import ast
 
-from movgrasp.imports import STAGES, cycles, draw_packages, group, module_edges, module_file, modules, package_edges
+from movgrasp.imports import (
+    STAGES, cycles, draw_packages, group, module_edges, module_file, modules, package_cycles, package_edges,
+)
 
 
 def test_cycles_finds_each_strongly_connected_component_once():
@@ -35,6 +37,13 @@ def test_groups_and_the_picture(tmp_path):
 
 def test_the_package_has_no_module_import_cycle():
     assert cycles(module_edges()) == []
+
+
+def test_the_packages_import_each_other_without_a_cycle():
+    """No package imports one that imports it back, directly or through others, lazily or not
+    (docs/architecture.md: each package's paragraph says which packages it may import)."""
+    assert package_cycles({"a": {"b": 1}, "b": {"a": 2}, "c": {"a": 1}}) == [["a", "b"]]
+    assert package_cycles(package_edges(module_edges())) == []
 
 
 def test_only_the_stage_modules_import_hydra():

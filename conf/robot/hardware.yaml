@@ -51,7 +51,7 @@ calibrate:              # movgrasp.robot.dynamixel.calibration.CalibrateConfig
   min_sweep_rad: 0.2          # a joint swept less than this is reported
   sample_period_s: 0.02
 
-record:                 # movgrasp.teleop.leader_follower.RecordConfig (teach.source=hardware)
+record:                 # movgrasp.robot.hardware.RecordConfig (teach.source=hardware)
   # The teach stage takes the sets, folders, lanes, belt conditions and object from teach
   # (out_dir, lanes, condition(s), object, file_pattern, start_index: record_episodes only).
   out_dir: data/raw/hardware

@@ -2,7 +2,8 @@
 
 Two users: ``tests/pipeline/test_dvc_deps.py`` checks that every DVC stage's ``deps``
 cover the files the stage may execute (:func:`import_closure`), and ``docs/architecture.md``
-shows the graph between the packages (:func:`draw_packages`) and lists import cycles::
+shows the graph between the packages (:func:`draw_packages`) and lists import cycles, between
+modules and between packages (:func:`package_cycles`)::
 
     python -m movgrasp.imports                                  # cycles and package edges
     python -m movgrasp.imports --figure docs/import-graph.png   # and the figure
@@ -246,11 +247,17 @@ def package_edges(edges: dict[str, set[str]]) -> dict[str, dict[str, int]]:
     return out
 
 
+def package_cycles(graph: dict[str, dict[str, int]]) -> list[list[str]]:
+    """The cycles between the groups of a :func:`package_edges` graph, as :func:`cycles` gives them."""
+    nodes = set(graph) | {t for row in graph.values() for t in row}
+    return cycles({n: set(graph.get(n, {})) for n in nodes})
+
+
 def _layers(graph: dict[str, dict[str, int]]) -> dict[str, int]:
     """Layer of each group: 0 for groups that import none of the others, else 1 + the highest
     layer below it; the groups of a cycle share a layer."""
     nodes = set(graph) | {t for row in graph.values() for t in row}
-    comps = cycles({n: set(graph.get(n, {})) for n in nodes})
+    comps = package_cycles(graph)
     comp_of = {n: tuple(c) for c in comps for n in c}
     layer: dict[str, int] = {}
 
@@ -285,7 +292,7 @@ def draw_packages(path: Path) -> None:
     for y, names in rows.items():
         for i, name in enumerate(names):
             pos[name] = ((i + 1) / (len(names) + 1), y)
-    cyclic = {n for c in cycles({n: set(graph.get(n, {})) for n in layer}) for n in c}
+    cyclic = {n for c in package_cycles(graph) for n in c}
     fig, ax = plt.subplots(figsize=(9, 1.4 * (len(rows) + 1)))
     for src, row in graph.items():
         for dst, count in row.items():
@@ -319,7 +326,12 @@ def main(argv: list[str] | None = None) -> int:
     print("import cycles:" if found else "import cycles: none")
     for component in found:
         print("  " + " <-> ".join(component))
-    for src, row in sorted(package_edges(edges).items()):
+    graph = package_edges(edges)
+    between = package_cycles(graph)
+    print("package cycles:" if between else "package cycles: none")
+    for component in between:
+        print("  " + " <-> ".join(component))
+    for src, row in sorted(graph.items()):
         print(f"{src:>10} -> " + ", ".join(f"{dst} ({n})" for dst, n in sorted(row.items())))
     if args.figure:
         draw_packages(args.figure)

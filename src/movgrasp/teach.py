@@ -72,7 +72,7 @@ def _contact_sheet(slow: list, path: str) -> None:
     from pathlib import Path
 
     from movgrasp.data.episode import read_episode
-    from movgrasp.world.figures import contact_sheet
+    from movgrasp.teleop.figures import contact_sheet
 
     source = Path(sorted(slow)[len(slow) // 2])
     episode = read_episode(source)

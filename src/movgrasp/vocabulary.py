@@ -8,6 +8,7 @@ torch (``movgrasp/world/__init__.py`` imports the first two).
 from __future__ import annotations
 
 import re
+from typing import Sequence
 
 #: Camera frame (rows, columns, RGB channels): the paper's 64x128 images (Sec. IV-A), read by the
 #: twin's camera, the hardware camera, the raw-log format and the models.
@@ -43,6 +44,38 @@ def condition_rpms(name: str) -> tuple[str, tuple[float, ...]] | None:
         return "fixed", (float(match.group(2)),)
     rpms = (float(match.group(4)), float(match.group(5)))
     return ("step", rpms) if rpms[0] != rpms[1] else None
+
+
+def condition_group(condition: str) -> str:
+    """``fixed``, ``step`` or ``random``: the column groups of Table I."""
+    return condition.split("-", 1)[0]
+
+
+#: A start position across the belt is given to a tenth of a millimetre (4 decimals, in metres): the
+#: ``lane`` label of trials.csv (:func:`position_label`) and its trial seed code
+#: (:func:`movgrasp.rollout.grid.trial_seed`).
+POSITION_DECIMALS = 4
+#: A start position within this distance [m] of a taught lane's centre line counts as taught: about the
+#: hand-placement scatter of the demonstrations about their lane (``world.start_jitter_m``).
+TAUGHT_TOLERANCE_M = 0.005
+
+
+def positions_of(lane: str, taught_lanes: Sequence[str], taught_y: Sequence[float]) -> str:
+    """``taught`` or ``untaught`` for ``lane`` (paper: taught A, C, E).
+
+    A lane letter is taught when it is one of ``taught_lanes``; a position in metres (its label,
+    e.g. ``"0.158"``) when it lies within :data:`TAUGHT_TOLERANCE_M` of one of ``taught_y``, the
+    taught lanes' centre lines.
+    """
+    if lane in LANES:
+        return "taught" if lane in taught_lanes else "untaught"
+    y = float(lane)
+    return "taught" if any(abs(y - t) <= TAUGHT_TOLERANCE_M + 1e-12 for t in taught_y) else "untaught"
+
+
+def position_label(value: float) -> str:
+    """The ``lane`` label of a start position in metres (``0.158`` -> ``"0.158"``), as trials.csv holds it."""
+    return f"{float(value):.{POSITION_DECIMALS}f}".rstrip("0").rstrip(".")
 
 
 #: Evaluation tasks (paper section V), in report order; the index is part of the trial seed.

@@ -12,7 +12,7 @@ from movgrasp.analysis.report_config import report_config_from_dict
 from movgrasp.analysis.reporting import OUTPUTS, build_report, locate_trials
 from movgrasp.analysis.trials import read_trials
 from movgrasp.errors import ConfigError, DataFormatError
-from movgrasp.rollout.grid import position_label, positions_of
+from movgrasp.vocabulary import position_label, positions_of
 
 from .synthetic import trial_rows, write_trials
 

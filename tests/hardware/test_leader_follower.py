@@ -22,7 +22,8 @@ from movgrasp.robot.camera import Camera, CameraConfig
 from movgrasp.robot.dynamixel.bus import BusConfig
 from movgrasp.robot.dynamixel.follower import DynamixelFollower, FollowerConfig
 from movgrasp.robot.dynamixel.leader import DynamixelLeader, LeaderConfig
-from movgrasp.teleop.leader_follower import RecordConfig, record_episodes
+from movgrasp.robot.hardware import RecordConfig
+from movgrasp.teleop.leader_follower import record_episodes
 
 
 def make_pair(emulated_bus, calibration_files, video_file, period=0.02):

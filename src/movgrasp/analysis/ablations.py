@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from movgrasp.analysis.stats import wilson_interval
-from movgrasp.rollout.grid import condition_group
+from movgrasp.vocabulary import condition_group
 
 GROUPS: tuple[tuple[str, str], ...] = tuple((p, g) for p in ("taught", "untaught") for g in ("fixed", "step", "random"))
 #: Failure labels of trials in which the arm never reached the object.

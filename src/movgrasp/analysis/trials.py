@@ -17,14 +17,15 @@ from typing import Iterable, Mapping, Sequence
 import pandas as pd
 
 from movgrasp.errors import DataFormatError, UpstreamMissingError
-from movgrasp.rollout.grid import TAUGHT_TOLERANCE_M, position_label, positions_of
-from movgrasp.vocabulary import CONDITIONS, FAILURE_LABELS, LANES, TASKS, TAUGHT_LANES, TRIAL_COLUMNS
+from movgrasp.vocabulary import (
+    CONDITIONS, FAILURE_LABELS, LANES, TASKS, TAUGHT_LANES, TAUGHT_TOLERANCE_M, TRIAL_COLUMNS, position_label, positions_of,
+)
 
 POSITIONS: tuple[str, ...] = ("taught", "untaught")
 BACKENDS: tuple[str, ...] = ("sim", "hardware")
 _CONDITION = re.compile(r"^(fixed-\d+(\.\d+)?|step-\d+(\.\d+)?-\d+(\.\d+)?|random)$")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
-#: A start position in metres as the ``lane`` column holds it (:func:`movgrasp.rollout.grid.position_label`).
+#: A start position in metres as the ``lane`` column holds it (:func:`movgrasp.vocabulary.position_label`).
 _POSITION = re.compile(r"^0\.\d{1,4}$")
 #: Extra column added by the reader: the file each row came from.
 SOURCE_COLUMN = "source"
@@ -81,7 +82,7 @@ def read_trials(
     plus a ``source`` column holding ``path``. ``lane`` is a lane letter or a start position in
     metres (``0.1575``, the generalisation task's). ``positions`` must agree with ``lane``
     (``taught_lanes`` are taught, every other lane untaught; a position in metres is taught within
-    :data:`movgrasp.rollout.grid.TAUGHT_TOLERANCE_M` of a taught lane's ``lanes_y``, the world's
+    :data:`movgrasp.vocabulary.TAUGHT_TOLERANCE_M` of a taught lane's ``lanes_y``, the world's
     ``world.lanes``; without ``lanes_y`` the ``positions`` of such rows are taken as written).
     """
     path = Path(path)

@@ -2,10 +2,12 @@
 
 :class:`HardwareConfig` is all of conf/robot/hardware.yaml, as dataclasses;
 :func:`hardware_config_from_dict` builds it from the ``robot`` mapping. Each section is
-its own module's config (``follower``, ``leader``, ``camera``, ``env``, ``calibrate``,
-``record``), imported only when the builder runs. :class:`HardwareEnvFactory` is
-``evaluate``'s ``env_factory`` on the real arm. Importing this module needs neither
-``dynamixel_sdk`` nor a serial port.
+its own module's config (``follower``, ``leader``, ``camera``, ``env``, ``calibrate``),
+imported only when the builder runs, but ``record``: :class:`RecordConfig`, the timing and
+set-up of leader-follower teaching on the arm, is defined here (the recorder that runs it is
+:mod:`movgrasp.teleop.leader_follower`). :class:`HardwareEnvFactory` is ``evaluate``'s
+``env_factory`` on the real arm. Importing this module needs neither ``dynamixel_sdk`` nor a
+serial port.
 """
 
 from __future__ import annotations
@@ -14,8 +16,49 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from movgrasp.configs import config_from_mapping
+from movgrasp.data.episode import META_OBJECTS
 from movgrasp.errors import ConfigError
 from movgrasp.robot.hardware_env import HardwareEnvConfig, HardwareGraspEnv, KeyboardOperator, TrialOperator
+from movgrasp.vocabulary import LANES, TAUGHT_LANES
+
+
+@dataclass
+class RecordConfig:
+    """conf/robot/hardware.yaml: ``record``."""
+
+    out_dir: str = "data/raw/hardware"      # where episodes are written (add it with `dvc add`)
+    episode_steps: int = 140                # 14 s at 10 Hz, the sim logs' length (augment needs equal lengths)
+    period_s: float = 0.1                   # control period (10 Hz)
+    watchdog_s: float = 0.1                 # a command later than this after its observation is not sent
+    lanes: tuple[str, ...] = TAUGHT_LANES  # one episode per entry, in order (taught lanes, paper)
+    condition: str = "fixed-50"             # belt condition the operator runs (paper: slowest, 50 rpm)
+    conditions: tuple[str, ...] = ()        # one condition per entry of lanes; empty = condition for all
+    object: str = "red_cylinder"
+    operator: str = "leader-follower"
+    sync_tolerance: float = 0.05            # follower within this of the leader before recording starts
+    sync_timeout_s: float = 10.0
+    file_pattern: str = "hardware_{index:03d}_lane{lane}.npz"   # fields: index, lane, condition
+    start_index: int = 0
+
+    def __post_init__(self) -> None:
+        self.lanes = tuple(str(v) for v in self.lanes)
+        self.conditions = tuple(str(v) for v in self.conditions)
+        if self.episode_steps < 2 or not self.period_s > 0 or not self.watchdog_s > 0:
+            raise ConfigError("record.episode_steps must be >= 2, record.period_s and record.watchdog_s > 0")
+        if not self.lanes:
+            raise ConfigError("record.lanes is empty: list one lane per episode, e.g. [A, C, E]")
+        # Checked here too, before any recording: write_episode refuses them in meta afterwards.
+        if any(lane not in LANES for lane in self.lanes):
+            raise ConfigError(f"record.lanes must each be one of {list(LANES)}, got {list(self.lanes)}")
+        if self.object not in META_OBJECTS:
+            raise ConfigError(f"record.object must be one of {list(META_OBJECTS)}, got {self.object!r}")
+        if self.conditions and len(self.conditions) != len(self.lanes):
+            raise ConfigError(f"record.conditions must be empty or list one condition per lane ({len(self.lanes)}), "
+                              f"got {list(self.conditions)}")
+
+    def condition_of(self, k: int) -> str:
+        """The belt condition of episode ``k`` (0-based, in ``lanes`` order)."""
+        return self.conditions[k] if self.conditions else self.condition
 
 
 @dataclass
@@ -42,7 +85,6 @@ def hardware_config_from_dict(raw: dict) -> HardwareConfig:
     from movgrasp.robot.dynamixel.calibration import CalibrateConfig
     from movgrasp.robot.dynamixel.follower import FollowerConfig
     from movgrasp.robot.dynamixel.leader import LeaderConfig
-    from movgrasp.teleop.leader_follower import RecordConfig
 
     if raw.get("backend", "hardware") != "hardware":
         raise ConfigError(f"robot.backend is {raw.get('backend')!r}; this builder reads the 'hardware' backend")

@@ -21,7 +21,7 @@ extrapolation range, which contains the paper's ``world.rpm_range``)
 (``fixed-65``, ``step-50-67.5``: :func:`movgrasp.vocabulary.condition_rpms`) and any start
 position across the belt between the outer lanes, as a number in metres beside the lane letters
 (``lanes: [A, C, 0.158]``); such a position is taught when it lies within
-:data:`TAUGHT_TOLERANCE_M` of a taught lane's centre line.
+:data:`movgrasp.vocabulary.TAUGHT_TOLERANCE_M` of a taught lane's centre line.
 
 Every trial gets a seed from a stable integer scheme (:func:`trial_seed`) in the
 evaluation range (``seed_base`` = 100000 by default), apart from the teaching seeds
@@ -36,7 +36,9 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from movgrasp.configs import config_from_mapping
 from movgrasp.errors import ConfigError
-from movgrasp.vocabulary import CONDITIONS, LANES, TASKS, TAUGHT_LANES, condition_rpms
+from movgrasp.vocabulary import (
+    CONDITIONS, LANES, POSITION_DECIMALS, TASKS, TAUGHT_LANES, condition_rpms, position_label, positions_of,
+)
 
 #: Disturbance and motion events a trial can carry ("none": the object just rides the belt).
 EVENTS: tuple[str, ...] = ("none", "lane_push", "take_off_put_back", "roll")
@@ -48,35 +50,6 @@ MAX_OBJECTS = 20
 _PAPER_INDICES = 10 * 10 * 10 * MAX_OBJECTS
 #: Position codes: lane letters 0-9, a position in metres 10 + its tenths of a millimetre (below 1 m).
 _POSITION_CODES = 10 + 10**4
-#: A position across the belt is given to a tenth of a millimetre (4 decimals, in metres).
-_POSITION_DECIMALS = 4
-
-#: A start position within this distance [m] of a taught lane's centre line counts as taught: about the
-#: hand-placement scatter of the demonstrations about their lane (``world.start_jitter_m``).
-TAUGHT_TOLERANCE_M = 0.005
-
-
-def condition_group(condition: str) -> str:
-    """``fixed``, ``step`` or ``random``: the column groups of Table I."""
-    return condition.split("-", 1)[0]
-
-
-def positions_of(lane: str, taught_lanes: Sequence[str], taught_y: Sequence[float]) -> str:
-    """``taught`` or ``untaught`` for ``lane`` (paper: taught A, C, E).
-
-    A lane letter is taught when it is one of ``taught_lanes``; a position in metres (its label,
-    e.g. ``"0.158"``) when it lies within :data:`TAUGHT_TOLERANCE_M` of one of ``taught_y``, the
-    taught lanes' centre lines.
-    """
-    if lane in LANES:
-        return "taught" if lane in taught_lanes else "untaught"
-    y = float(lane)
-    return "taught" if any(abs(y - t) <= TAUGHT_TOLERANCE_M + 1e-12 for t in taught_y) else "untaught"
-
-
-def position_label(value: float) -> str:
-    """The ``lane`` label of a start position in metres (``0.158`` -> ``"0.158"``), as trials.csv holds it."""
-    return f"{float(value):.{_POSITION_DECIMALS}f}".rstrip("0").rstrip(".")
 
 
 def _condition_code(condition: str) -> int:
@@ -90,7 +63,7 @@ def _condition_code(condition: str) -> int:
 
 def _position_code(lane: str) -> int:
     # Injective over lane labels: the letter's index (0-9), a position 10 + tenths of a millimetre.
-    return LANES.index(lane) if lane in LANES else 10 + round(float(lane) * 10**_POSITION_DECIMALS)
+    return LANES.index(lane) if lane in LANES else 10 + round(float(lane) * 10**POSITION_DECIMALS)
 
 
 def trial_seed(seed_base: int, task: str, condition: str, lane: str, object_index: int, trial: int) -> int:
@@ -247,7 +220,7 @@ def _span(value: Mapping[str, Any], lanes_y: Mapping[str, float], key: str) -> l
     _check_allowed([value["from"], value["to"]], LANES, key)
     count = _positive_int(value["count"], f"{key}.count", minimum=2)
     a, b = float(lanes_y[value["from"]]), float(lanes_y[value["to"]])
-    return [round(a + (b - a) * i / (count - 1), _POSITION_DECIMALS) for i in range(count)]
+    return [round(a + (b - a) * i / (count - 1), POSITION_DECIMALS) for i in range(count)]
 
 
 def _lanes(value: Any, lanes_y: Mapping[str, float], key: str) -> tuple[str, ...]:
@@ -268,8 +241,8 @@ def _lanes(value: Any, lanes_y: Mapping[str, float], key: str) -> tuple[str, ...
             continue
         if not low <= entry <= high:
             raise ConfigError(f"{key}: {entry!r} m is outside the lanes' span world.lanes [{low:g}, {high:g}] m")
-        if abs(entry * 10**_POSITION_DECIMALS - round(entry * 10**_POSITION_DECIMALS)) > 1e-6:
-            raise ConfigError(f"{key}: {entry!r} m: give a position to {_POSITION_DECIMALS} decimals (0.1 mm) at most")
+        if abs(entry * 10**POSITION_DECIMALS - round(entry * 10**POSITION_DECIMALS)) > 1e-6:
+            raise ConfigError(f"{key}: {entry!r} m: give a position to {POSITION_DECIMALS} decimals (0.1 mm) at most")
         labels.append(position_label(entry))
     return _names(labels, key)
 
@@ -400,6 +373,5 @@ def build_trials(grid: GridConfig) -> list[TrialSpec]:
 
 __all__ = [
     "EVENTS", "GridConfig", "GridSettings", "TaskSettings", "TaskSpec", "TrialSpec",
-    "TAUGHT_TOLERANCE_M", "build_trials", "condition_group", "for_model", "parse_grid", "parse_task", "position_label",
-    "positions_of", "trial_seed",
+    "build_trials", "for_model", "parse_grid", "parse_task", "trial_seed",
 ]

@@ -11,10 +11,10 @@ import numpy as np
 
 from movgrasp.errors import ConfigError
 from movgrasp.rollout.eval_config import MediaConfig, RunInfo, TRACE_INFO_KEYS
-from movgrasp.rollout.grid import TrialSpec, condition_group
+from movgrasp.rollout.grid import TrialSpec
 from movgrasp.rollout.labels import LabelConfig, label_trial, returned_home
 from movgrasp.rollout.loop import TrialLog
-from movgrasp.vocabulary import FAILURE_LABELS, TASKS
+from movgrasp.vocabulary import FAILURE_LABELS, TASKS, condition_group
 
 
 # --------------------------------------------------------------------------- summaries

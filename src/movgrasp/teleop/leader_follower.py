@@ -26,18 +26,16 @@ import queue
 import sys
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
 
-from movgrasp.data.episode import META_OBJECTS, Episode, write_episode
-from movgrasp.errors import ConfigError
+from movgrasp.data.episode import Episode, write_episode
 from movgrasp.robot.dynamixel.calibration import JOINT_NAMES
 from movgrasp.robot.dynamixel.leader import DynamixelLeader
+from movgrasp.robot.hardware import RecordConfig
 from movgrasp.robot.realtime import LoopTimer, deferred_signals, move_to, sigterm_exits
-from movgrasp.vocabulary import LANES, TAUGHT_LANES
 
 log = logging.getLogger("movgrasp.hardware")
 
@@ -93,45 +91,6 @@ class TerminalKeys:
 
 
 # ----------------------------------------------------------------------------- record
-@dataclass
-class RecordConfig:
-    """conf/robot/hardware.yaml: ``record``."""
-
-    out_dir: str = "data/raw/hardware"      # where episodes are written (add it with `dvc add`)
-    episode_steps: int = 140                # 14 s at 10 Hz, the sim logs' length (augment needs equal lengths)
-    period_s: float = 0.1                   # control period (10 Hz)
-    watchdog_s: float = 0.1                 # a command later than this after its observation is not sent
-    lanes: tuple[str, ...] = TAUGHT_LANES  # one episode per entry, in order (taught lanes, paper)
-    condition: str = "fixed-50"             # belt condition the operator runs (paper: slowest, 50 rpm)
-    conditions: tuple[str, ...] = ()        # one condition per entry of lanes; empty = condition for all
-    object: str = "red_cylinder"
-    operator: str = "leader-follower"
-    sync_tolerance: float = 0.05            # follower within this of the leader before recording starts
-    sync_timeout_s: float = 10.0
-    file_pattern: str = "hardware_{index:03d}_lane{lane}.npz"   # fields: index, lane, condition
-    start_index: int = 0
-
-    def __post_init__(self) -> None:
-        self.lanes = tuple(str(v) for v in self.lanes)
-        self.conditions = tuple(str(v) for v in self.conditions)
-        if self.episode_steps < 2 or not self.period_s > 0 or not self.watchdog_s > 0:
-            raise ConfigError("record.episode_steps must be >= 2, record.period_s and record.watchdog_s > 0")
-        if not self.lanes:
-            raise ConfigError("record.lanes is empty: list one lane per episode, e.g. [A, C, E]")
-        # Checked here too, before any recording: write_episode refuses them in meta afterwards.
-        if any(lane not in LANES for lane in self.lanes):
-            raise ConfigError(f"record.lanes must each be one of {list(LANES)}, got {list(self.lanes)}")
-        if self.object not in META_OBJECTS:
-            raise ConfigError(f"record.object must be one of {list(META_OBJECTS)}, got {self.object!r}")
-        if self.conditions and len(self.conditions) != len(self.lanes):
-            raise ConfigError(f"record.conditions must be empty or list one condition per lane ({len(self.lanes)}), "
-                              f"got {list(self.conditions)}")
-
-    def condition_of(self, k: int) -> str:
-        """The belt condition of episode ``k`` (0-based, in ``lanes`` order)."""
-        return self.conditions[k] if self.conditions else self.condition
-
-
 def record_episode(leader, follower, config: RecordConfig, keys: KeyInput, timer: LoopTimer,
                    meta: dict) -> Episode:
     """One mirrored episode at ``config.period_s``; returns it (not yet written)."""

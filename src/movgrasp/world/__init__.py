@@ -4,7 +4,7 @@ Importing this package sets ``MUJOCO_GL=egl`` (headless rendering) unless it is 
 MuJoCo reads it once, when ``mujoco`` is first imported, and every module of ours that imports
 ``mujoco`` lies in this package or is imported only from it (``robot.mujoco_robot``, by
 ``env``), so this is the one library place that runs early enough, for the stages, for
-``python -m movgrasp.world.figures`` and for evaluation workers alike.
+``python -m movgrasp.teleop.figures`` and for evaluation workers alike.
 
 The Gymnasium id ``movgrasp/ConveyorGrasp-v0`` is registered by :func:`register_env`, not by
 the import: ``gymnasium.make(register_env(), ...)``.

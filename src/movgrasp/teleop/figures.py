@@ -1,6 +1,7 @@
-"""Figures of the twin: a contact sheet of one demonstration and a picture of the scene.
+"""Figures of teaching in the twin: a contact sheet of one demonstration and a picture of the
+scene mid-demonstration, driven by the scripted operator.
 
-``python -m movgrasp.world.figures [--episode data/raw/slow/slow_01_C_050rpm_d00.npz]``
+``python -m movgrasp.teleop.figures [--episode data/raw/slow/slow_01_C_050rpm_d00.npz]``
 writes ``reports/figures/teach_demo.png`` and ``reports/figures/scene.png``.
 """
 
