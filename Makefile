@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYTHONHASHSEED := 0
 
-.PHONY: setup test test-fast smoke repro bench params clean
+.PHONY: setup test test-fast smoke repro bench bench-repro params clean
 
 setup: $(STAMP)
 
@@ -45,6 +45,10 @@ repro: setup
 
 bench: setup
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m benchmarks
+
+## The full paper repro in a fresh clone of HEAD, timed (reports/benchmarks_repro.{json,md}); hours on 2 cores.
+bench-repro: setup
+	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m benchmarks.repro_wall $(if $(JOBS),--jobs $(JOBS))
 
 clean:
 	rm -rf .smoke .pytest_cache .hypothesis

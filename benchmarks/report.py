@@ -33,12 +33,12 @@ def _median(key: str) -> Callable[[dict], float | None]:
 
 TARGETS: tuple[Target, ...] = (
     Target("episode_s", 0.5, "s", _median("episode_s")),
-    Target("episode_over_floor", 1.5, "x", lambda r: r.get("episode_over_floor")),
+    Target("episode_over_floor", 1.3, "x", lambda r: r.get("episode_over_floor")),
     Target("policy_step_ms_p50 (lstm)", 1.0, "ms", lambda r: (r.get("policy_step_ms_p50") or {}).get("lstm")),
     Target("policy_step_ms_p99 (lstm)", 3.0, "ms", lambda r: (r.get("policy_step_ms_p99") or {}).get("lstm")),
-    Target("eval_grid_s", 240.0, "s", _median("eval_grid_s"),
+    Target("eval_grid_s", 150.0, "s", _median("eval_grid_s"),
            lambda r: (r.get("eval_grid_s") or {}).get("episodes") == GRID_EPISODES),
-    Target("train_total_s", 300.0, "s", _median("train_total_s"),
+    Target("train_total_s", 120.0, "s", _median("train_total_s"),
            lambda r: (r.get("train_total_s") or {}).get("epochs") == PAPER_EPOCHS),
     Target("repro_noop_s", 10.0, "s", _median("repro_noop_s")),
     Target("bench_total_s", 600.0, "s", lambda r: r.get("bench_total_s"), lambda r: not r.get("settings", {}).get("quick")),

@@ -81,3 +81,52 @@ def test_quick_run_writes_both_reports(tmp_path):
     for needle in ("# Benchmarks", "## Machine", "`episode_s`", "`transformer_step_ms`", "`eval_grid_s`",
                    "`repro_noop_s`", "(n/a)", data["machine"]["cpu"]):
         assert needle in text, needle
+
+
+# --- the full repro's wall time (benchmarks.repro_wall), with real git and DVC on a tiny pipeline
+
+
+def _tiny_dvc_repo(path: Path) -> Path:
+    import subprocess
+    import sys
+
+    from movgrasp.parallel_repro import stage_env
+
+    path.mkdir(parents=True)
+    (path / "dvc.yaml").write_text(
+        "stages:\n"
+        "  a:\n    cmd: echo alpha > a.txt\n    outs: [a.txt]\n"
+        "  b:\n    foreach: [x, y]\n    do:\n      cmd: cat a.txt > b-${item}.txt\n      deps: [a.txt]\n"
+        "      outs:\n        - b-${item}.txt\n"
+    )
+    dvc = str(Path(sys.executable).parent / "dvc")
+    for cmd in (["git", "init", "-q"], ["git", "config", "user.email", "t@localhost"], ["git", "config", "user.name", "t"],
+                [dvc, "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "tiny"]):
+        subprocess.run(cmd, cwd=path, check=True, capture_output=True, env=stage_env())
+    return path
+
+
+def test_repro_wall_clones_runs_the_repro_and_reports_each_stage(tmp_path):
+    from benchmarks.repro_wall import REPRO_GOAL_S, main as repro_wall
+
+    repo = _tiny_dvc_repo(tmp_path / "repo")
+    out = tmp_path / "out"
+    assert repro_wall(["--repo", str(repo), "--clone", str(tmp_path / "clone"), "--jobs", "2", "--out", str(out)]) == 0
+    result = json.loads((out / "benchmarks_repro.json").read_text())
+    assert set(result["stage_s"]) == {"a", "b@x", "b@y"} and result["stages_run"] == 3
+    assert result["stage_kind_s"].keys() == {"a", "b"}
+    assert 0 < result["stage_sum_s"] and 0 < result["wall_s"] and result["goal_s"] == REPRO_GOAL_S
+    assert (tmp_path / "clone" / "b-y.txt").read_text() == "alpha\n"  # the repro ran in the clone, not in repo
+    assert not (repo / "b-y.txt").exists()
+    assert "| b | 2 |" in (out / "benchmarks_repro.md").read_text()
+    # The same figures from the clone's log, without a new run.
+    again = tmp_path / "again"
+    repro_wall(["--from-log", str(tmp_path / "clone" / "repro.log"), "--jobs", "2", "--out", str(again)])
+    assert json.loads((again / "benchmarks_repro.json").read_text())["stage_s"] == result["stage_s"]
+    # A fresh clone is the point: an existing folder, or a log of a repro that did not finish, is refused.
+    with pytest.raises(SystemExit, match="already exists"):
+        repro_wall(["--repo", str(repo), "--clone", str(tmp_path / "clone"), "--out", str(out)])
+    unfinished = tmp_path / "unfinished.log"
+    unfinished.write_text("[    1.0 s] done   a  (1.0 s)\n")
+    with pytest.raises(SystemExit, match="did not finish"):
+        repro_wall(["--from-log", str(unfinished), "--out", str(out)])
