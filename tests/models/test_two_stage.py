@@ -23,10 +23,10 @@ from movgrasp.models.pretrain import FrameDecoder, PretrainConfig, motion_weight
 from tiny_data import make_dataset, tiny_model_config
 
 
-def _train(datasets_dir, out_dir, pretrain: PretrainConfig, epochs: int = 3, seed: int = 0) -> dict:
+def _train(datasets_dir, out_dir, pretrain: PretrainConfig, epochs: int = 3, seed: int = 0, **train) -> dict:
     return train_model(
         name="lstm", method="proposed", seed=seed, model_cfg=tiny_model_config("lstm"),
-        train_cfg=TrainConfig(max_epochs=epochs, lr=0.01, checkpoint_every_n_epochs=1, pretrain=pretrain),
+        train_cfg=TrainConfig(max_epochs=epochs, lr=0.01, checkpoint_every_n_epochs=1, pretrain=pretrain, **train),
         trainer_cfg=TrainerConfig(), train_path=datasets_dir / "proposed.npz",
         val_path=datasets_dir / "test.npz", out_dir=out_dir,
     )
@@ -201,12 +201,7 @@ def test_closing_window_weighs_the_steps_around_each_closing():
 
 def test_closing_weighting_changes_training_only_when_on(datasets_dir, tmp_path):
     base = _train(datasets_dir, tmp_path / "a", PretrainConfig(), epochs=2)
-    weighted = train_model(
-        name="lstm", method="proposed", seed=0, model_cfg=tiny_model_config("lstm"),
-        train_cfg=TrainConfig(max_epochs=2, lr=0.01, checkpoint_every_n_epochs=1, closing_weight=4.0),
-        trainer_cfg=TrainerConfig(), train_path=datasets_dir / "proposed.npz",
-        val_path=datasets_dir / "test.npz", out_dir=tmp_path / "b",
-    )
+    weighted = _train(datasets_dir, tmp_path / "b", PretrainConfig(), epochs=2, closing_weight=4.0)
     assert weighted["val_loss"] != base["val_loss"]
     assert train_config_from_mapping({"closing_window": [5, 0]}).closing_window == (5, 0)
     for bad in ([5], [5, -1], [2.5, 1]):
@@ -218,12 +213,7 @@ def test_closing_weighting_changes_training_only_when_on(datasets_dir, tmp_path)
 
 def test_key_step_weighting_changes_training_only_when_on(datasets_dir, tmp_path):
     base = _train(datasets_dir, tmp_path / "a", PretrainConfig(), epochs=2)
-    weighted = train_model(
-        name="lstm", method="proposed", seed=0, model_cfg=tiny_model_config("lstm"),
-        train_cfg=TrainConfig(max_epochs=2, lr=0.01, checkpoint_every_n_epochs=1, key_step_weight=4.0),
-        trainer_cfg=TrainerConfig(), train_path=datasets_dir / "proposed.npz",
-        val_path=datasets_dir / "test.npz", out_dir=tmp_path / "b",
-    )
+    weighted = _train(datasets_dir, tmp_path / "b", PretrainConfig(), epochs=2, key_step_weight=4.0)
     assert weighted["val_loss"] != base["val_loss"]
     with pytest.raises(ConfigError, match=r"train\.key_step_quantile"):
         train_config_from_mapping({"key_step_quantile": 1.0})
