@@ -33,17 +33,10 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from movgrasp.stage import output_root, run_stage
+from movgrasp.stage import output_root, run_identity, run_stage
 
 BACKENDS = ("sim", "hardware")
 
-
-def _name(value: Any, key: str) -> str:
-    from movgrasp.errors import ConfigError
-
-    if not isinstance(value, str) or not value or "/" in value or value.startswith("."):
-        raise ConfigError(f"{key}: {value!r} must be a plain name (a file stem)")
-    return value
 
 
 def evaluate_from_config(cfg: DictConfig, operator: Any = None, out_dir: Path | None = None) -> dict[str, Any]:
@@ -63,11 +56,7 @@ def evaluate_from_config(cfg: DictConfig, operator: Any = None, out_dir: Path | 
     from movgrasp.world import WorldConfig
 
     c = OmegaConf.to_container(cfg, resolve=True)
-    method = _name(c.get("method"), "method")
-    model = _name(c.get("model"), "model")
-    seed = c.get("seed")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"seed: {seed!r} must be a non-negative integer")
+    method, model, seed = run_identity(c)
     raw_eval = dict(c.get("eval") or {})
     which = raw_eval.pop("checkpoint", "best")
     world = WorldConfig.from_dict(c.get("world") or {})

@@ -7,7 +7,7 @@ the user can fix become one line on stderr and exit status 2, never a traceback.
 from __future__ import annotations
 
 import sys
-from typing import Callable, TypeVar
+from typing import Any, Callable, Mapping, TypeVar
 
 T = TypeVar("T")
 
@@ -26,6 +26,22 @@ def run_stage(stage: str, body: Callable[[], T]) -> T:
         message = " ".join(str(exc).split())
         print(f"movgrasp {stage}: error: {message}", file=sys.stderr)
         raise SystemExit(EXIT_USER_ERROR) from None
+
+
+def run_identity(config: Mapping[str, Any]) -> tuple[str, str, int]:
+    """The (method, model, seed) of a one-run stage's resolved config, each checked (ConfigError naming the key)."""
+    from movgrasp.errors import ConfigError
+
+    names = []
+    for key in ("method", "model"):
+        value = config.get(key)
+        if not isinstance(value, str) or not value or "/" in value or value.startswith("."):
+            raise ConfigError(f"{key}: {value!r} must be a plain name (a file stem)")
+        names.append(value)
+    seed = config.get("seed")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"seed: {seed!r} must be a non-negative integer")
+    return names[0], names[1], seed
 
 
 def output_root(default: str) -> str:

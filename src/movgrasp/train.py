@@ -24,15 +24,8 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from movgrasp.stage import output_root, run_stage
+from movgrasp.stage import output_root, run_identity, run_stage
 
-
-def _name(value: Any, key: str) -> str:
-    from movgrasp.errors import ConfigError
-
-    if not isinstance(value, str) or not value or "/" in value or value.startswith("."):
-        raise ConfigError(f"{key}: {value!r} must be a plain name (a file stem)")
-    return value
 
 
 def train_from_config(cfg: DictConfig) -> dict[str, Any]:
@@ -46,11 +39,7 @@ def train_from_config(cfg: DictConfig) -> dict[str, Any]:
     for logger in ("pytorch_lightning", "lightning_fabric", "lightning"):
         logging.getLogger(logger).setLevel(logging.WARNING)  # no banners or tips on the stage's stderr
     c = OmegaConf.to_container(cfg, resolve=True)
-    method = _name(c.get("method"), "method")
-    model = _name(c.get("model"), "model")
-    seed = c.get("seed")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"seed: {seed!r} must be a non-negative integer")
+    method, model, seed = run_identity(c)
     catalogue = c.get("models") or {}
     if model not in catalogue:
         raise ConfigError(f"model: {model!r} is not in models (known: {', '.join(sorted(catalogue)) or 'none'})")

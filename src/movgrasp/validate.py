@@ -30,7 +30,7 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from movgrasp.stage import output_root, run_stage
+from movgrasp.stage import output_root, run_identity, run_stage
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,7 +74,7 @@ def validate_from_config(cfg: DictConfig) -> dict[str, Any]:
             raise ConfigError(f"paths.{key}: missing (a folder path)")
     if (c.get("robot") or {}).get("backend", "sim") != "sim":
         raise ConfigError("robot.backend: the validate stage runs in the twin only (sim)")
-    run = run_name(str(c.get("method")), str(c.get("model")), int(c.get("seed", 0)))
+    run = run_name(*run_identity(c))
     run_dir = Path(paths["models"]) / run
     out = Path(output_root(paths["results"])) / "validation" / run
     rows = []
