@@ -126,7 +126,16 @@ def test_model_yaml_mirrors_dataclass(kind):
 def test_yaml_mirrors_defaults(name, cls):
     data = yaml.safe_load((CONF / f"{name}.yaml").read_text())
     data.pop("per_method", None)  # per-method overrides, applied by the train stage
-    assert data == dataclasses.asdict(cls())
+    assert data == _as_yaml(dataclasses.asdict(cls()))
+
+
+def _as_yaml(value):
+    """A defaults mapping as yaml spells it: tuples are lists."""
+    if isinstance(value, dict):
+        return {k: _as_yaml(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_as_yaml(v) for v in value]
+    return value
 
 
 def test_trainer_configs_parse():
