@@ -24,8 +24,15 @@ against the time since the change beside the no-adaptation line).
 each training sequence, how far (at the tool point, forward kinematics) the policy's command
 is from the sequence's own command, over the sequence and over the steps just before the
 sequence closes the gripper; fed the sequence's measured joints (``teacher``, as in training)
-or its own previous command (``free``), with the sequence's frames either way. Rows go to
-``<out>/fit.csv``, medians per lane and speed ratio to ``<out>/fit.md``. ``--fit-epochs
+or its own previous command (``free``), with the sequence's frames either way. Two references
+put the errors on a scale: ``hold``, a command equal to the measured joints it is given (a
+policy that knows nothing of the motion), and ``previous command``, the sequence's own command
+one step late. Each row also gives how many steps after the sequence's closing the policy's
+gripper closes, as sent (``close_offset_steps``) and, fed the measured joints, where its
+predicted gripper first passes the middle of the open -> closed range
+(``mid_close_offset_steps``; the hysteresis sends it closed only past ``close_above``). Rows go
+to ``<out>/fit.csv``, medians per lane and speed ratio to ``<out>/fit.md``, and per policy
+and input with the closing offsets to ``<out>/fit_summary.md``. ``--fit-epochs
 <models>/<run> ...`` runs that fit for every saved epoch of each run (``epochs/``, and ``best``),
 without the twin: ``<out>/fit_epochs.csv`` and ``<out>/fit_epochs.png`` (the error near the
 closing beside the error over the whole sequence, per saved epoch)::
@@ -245,34 +252,135 @@ def demo_close_step(commands: np.ndarray) -> int | None:
     return step if step >= 0 else None
 
 
+#: The reference predictors of the offline fit (their names in ``fit.csv``'s ``policy`` column).
+HOLD, PREVIOUS_COMMAND = "hold", "previous command"
+
+
+class HoldReference:
+    """A reference 'policy' whose command is the measured joints it is given: it knows nothing of the motion."""
+
+    def reset(self, batch_size: int = 1) -> None:
+        pass
+
+    def step(self, image: Any, joints: np.ndarray) -> np.ndarray:
+        return np.asarray(joints, dtype=np.float64)
+
+
+class PreviousCommandReference:
+    """A reference that sends the sequence's own previous command: the demonstration one step late."""
+
+    def __init__(self, commands: np.ndarray) -> None:
+        self.commands, self.t = np.asarray(commands, dtype=np.float64), 0
+
+    def reset(self, batch_size: int = 1) -> None:
+        self.t = 0
+
+    def step(self, image: Any, joints: np.ndarray) -> np.ndarray:
+        out = self.commands[max(self.t - 1, 0)]
+        self.t += 1
+        return out
+
+
+def _close_offset(outputs: np.ndarray, close: int | None) -> int | None:
+    """Steps from the sequence's closing to the first of ``outputs`` [T, J] past the gripper's midpoint."""
+    if close is None:
+        return None
+    step = demo_close_step(outputs)
+    return None if step is None else step - close
+
+
 def sequence_fit(policy: Any, ds: SequenceDataset, i: int, mode: str) -> dict[str, Any]:
-    """Tool-point error [mm] of ``policy``'s commands on sequence ``i`` of ``ds``, ``teacher`` or ``free``."""
+    """Tool-point error [mm] of ``policy``'s commands on sequence ``i`` of ``ds``, ``teacher`` or ``free``.
+
+    ``close_offset_steps``: the policy's closing (the loss's rule applied to its commands, as
+    sent) minus the sequence's; positive is late.
+    """
     steps = int(ds.mask[i].sum())
     frames, joints, commands = ds.images(i)[:steps], ds.joints[i, :steps], ds.commands[i, :steps]
     policy.reset(1)
-    errors, previous = [], joints[0]
+    outputs, previous = [], joints[0]
     for t in range(steps):
         given = joints[t] if mode == "teacher" else previous
         out = np.asarray(policy.step(frames[t], np.asarray(given, np.float32)), dtype=np.float64).reshape(-1)
-        errors.append(1000.0 * float(np.linalg.norm(forward(out) - forward(commands[t]))))
+        outputs.append(out)
         previous = out
-    err = np.asarray(errors)
+    outputs = np.stack(outputs)
+    err = np.asarray([1000.0 * float(np.linalg.norm(forward(o) - forward(c))) for o, c in zip(outputs, commands)])
     close = demo_close_step(commands)
     near = err[max(close - NEAR_CLOSE_STEPS, 0): close + 1] if close is not None else err[:0]
     return {"mode": mode, "close_step": close, "mean_mm": float(err.mean()),
             "near_close_mm": float(near.mean()) if near.size else None,
-            "max_near_close_mm": float(near.max()) if near.size else None}
+            "max_near_close_mm": float(near.max()) if near.size else None,
+            "close_offset_steps": _close_offset(outputs, close), "outputs": outputs}
+
+
+def _continuous_gripper(policy: Any) -> Any:
+    """The same policy sending its gripper as predicted (no hysteresis): where the prediction itself switches."""
+    import dataclasses
+
+    ck = policy.checkpoint
+    gripper = dataclasses.replace(ck.model_config.gripper, mode="continuous")
+    return type(policy)(dataclasses.replace(ck, model_config=dataclasses.replace(ck.model_config, gripper=gripper)))
+
+
+def _first_past(closing: np.ndarray, fraction: float) -> int | None:
+    """The first step at which ``closing`` (0 open .. 1 closed) exceeds ``fraction``; None if it never does."""
+    past = np.flatnonzero(closing > fraction)
+    return int(past[0]) if past.size else None
 
 
 def dataset_fit(name: str, source: str, ds: SequenceDataset) -> pd.DataFrame:
-    from movgrasp.models import Policy
+    """The offline fit of ``source`` (a checkpoint, or :data:`HOLD` / :data:`PREVIOUS_COMMAND`) on every sequence.
 
-    policy = Policy.from_checkpoint(source)
+    Fed the measured joints, a policy's joint outputs do not depend on how it sends the
+    gripper, so a hysteresis policy runs once with its gripper as predicted: the predicted
+    gripper gives both its closing as sent (past ``close_above``) and at the midpoint.
+    """
     lanes = [src["meta"].get("lane") for src in ds.meta["sources"]]
-    rows = [{"policy": name, "sequence": i, "lane": lanes[int(ds.source[i])], "speed_ratio": float(ds.speed_ratio[i]),
-             "delay_steps": int(ds.delay_steps[i]), **sequence_fit(policy, ds, i, mode)}
-            for mode in ("teacher", "free") for i in range(len(ds))]
+    hysteresis = None
+    if source in (HOLD, PREVIOUS_COMMAND):
+        runs = [(i, "teacher", HoldReference() if source == HOLD else PreviousCommandReference(ds.commands[i]))
+                for i in range(len(ds))]
+    else:
+        from movgrasp.models import Policy
+
+        policy = Policy.from_checkpoint(source)
+        teacher = policy
+        if policy.checkpoint.model_config.gripper.mode != "continuous" and policy.joint_input == "measured":
+            teacher, hysteresis = _continuous_gripper(policy), policy.checkpoint.model_config.gripper
+            opened = float(policy.checkpoint.normalizer.upper[-1])
+            closed = float(policy.checkpoint.normalizer.lower[-1])
+        runs = [(i, mode, teacher if mode == "teacher" else policy) for mode in ("teacher", "free") for i in range(len(ds))]
+    rows = []
+    for i, mode, runner in runs:
+        fit = sequence_fit(runner, ds, i, mode)
+        outputs = fit.pop("outputs")
+        fit["mid_close_offset_steps"] = None
+        if mode == "teacher" and hysteresis is not None and fit["close_step"] is not None:
+            closing = (opened - outputs[:, -1]) / (opened - closed)
+            sent, mid = _first_past(closing, hysteresis.close_above), _first_past(closing, 0.5)
+            fit["close_offset_steps"] = None if sent is None else sent - fit["close_step"]
+            fit["mid_close_offset_steps"] = None if mid is None else mid - fit["close_step"]
+        rows.append({"policy": name, "sequence": i, "lane": lanes[int(ds.source[i])],
+                     "speed_ratio": float(ds.speed_ratio[i]), "delay_steps": int(ds.delay_steps[i]), **fit})
     return pd.DataFrame(rows)
+
+
+def _offsets(values: pd.Series) -> str:
+    """Counts per closing offset, e.g. '0: 9, +1: 18'; '–' when none closed."""
+    counts = values.dropna().astype(int).value_counts().sort_index()
+    return ", ".join(f"{k:+d}: {n}" if k else f"0: {n}" for k, n in counts.items()) or "–"
+
+
+def fit_summary_markdown(df: pd.DataFrame) -> str:
+    """Per policy and input: median errors [mm] and how many sequences close how many steps off."""
+    lines = ["| policy | input | whole sequence [mm] | near the closing [mm] | closes (steps after the sequence), as sent "
+             "| closes at the predicted gripper's midpoint |", "|---|---|---:|---:|---|---|"]
+    for (policy, mode), g in df.groupby(["policy", "mode"], sort=False):
+        mid = _offsets(g.mid_close_offset_steps) if g.mid_close_offset_steps.notna().any() else "–"
+        lines.append(f"| {policy} | {mode} | {g.mean_mm.median():.1f} | {g.near_close_mm.median():.1f} | "
+                     f"{_offsets(g.close_offset_steps)} | {mid} |")
+    return "\n".join(lines) + "\n"
 
 
 def fit_markdown(df: pd.DataFrame) -> str:
@@ -388,9 +496,23 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--fit-epochs", type=Path, nargs="+", default=[], metavar="RUN",
                     help="run folders (models/<run>): the offline fit of each saved epoch (needs --dataset)")
     ap.add_argument("--offline-only", action="store_true", help="only the parts without the twin (--dataset, --slow)")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch CPU threads (1, as the pipeline's stages pin; beside other jobs more threads only contend)")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
+    if args.threads < 1:
+        raise SystemExit(f"--threads {args.threads}: must be >= 1")
+    import torch
 
+    threads = torch.get_num_threads()
+    torch.set_num_threads(args.threads)
+    try:
+        _run(args)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run(args: argparse.Namespace) -> None:
     params = yaml.safe_load(args.params.read_text())
     world = WorldConfig.from_dict(params["world"])
     policies = []
@@ -419,10 +541,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.dataset is not None:
         dataset = load_dataset(args.dataset)
         if trained:
-            fit = pd.concat([dataset_fit(name, source, dataset) for name, source in trained], ignore_index=True)
+            sources = trained + [(HOLD, HOLD), (PREVIOUS_COMMAND, PREVIOUS_COMMAND)]
+            fit = pd.concat([dataset_fit(name, source, dataset) for name, source in sources], ignore_index=True)
             fit.to_csv(args.out / "fit.csv", index=False, float_format="%.3f")
             (args.out / "fit.md").write_text(fit_markdown(fit))
-            print(fit_markdown(fit))
+            (args.out / "fit_summary.md").write_text(fit_summary_markdown(fit))
+            print(fit_summary_markdown(fit))
         if args.fit_epochs:
             epochs = fit_over_epochs(args.fit_epochs, dataset)
             epochs.to_csv(args.out / "fit_epochs.csv", index=False, float_format="%.3f")

@@ -162,11 +162,14 @@ def test_the_study_runs_a_real_checkpoint_and_the_ideal_controller_end_to_end(ti
     # The ground-truth controller grasps, with the object centred between the fingers at closing.
     assert ideal.success == 1 and abs(ideal.along_mm) < 5.0 and ideal.since_change_s > 0
     fit = pd.read_csv(out / "fit.csv")
-    assert set(fit["mode"]) == {"teacher", "free"} and len(fit) == 2 * 3
+    assert set(fit["mode"]) == {"teacher", "free"} and len(fit) == 2 * 3 + 2 * 3  # tiny, and both references
+    assert list(fit.policy.unique()) == ["tiny", study.HOLD, study.PREVIOUS_COMMAND]
+    summary = (out / "fit_summary.md").read_text().splitlines()
+    assert len(summary) == 2 + 4 and summary[4].startswith(f"| {study.HOLD} | teacher |")
     epochs = pd.read_csv(out / "fit_epochs.csv")
     saved = sorted((run / "epochs").glob("epoch-*.ckpt"))
     assert len(epochs) == 2 * 3 * (len(saved) + 1) and set(epochs.epoch) == {-1, *(int(p.stem[6:]) for p in saved)}
-    for name in ("closing.png", "fit_epochs.png", "closing.md", "fit.md"):
+    for name in ("closing.png", "fit_epochs.png", "closing.md", "fit.md", "fit_summary.md"):
         assert (out / name).stat().st_size > 0
     keypoints = (out / "keypoints.md").read_text().splitlines()
     assert len(keypoints) == 3 and "| tiny | slow_00_A_050rpm_d00 | 16x32 |" in keypoints[2]
@@ -195,3 +198,50 @@ def test_a_demonstration_closes_where_the_training_loss_says():
     assert study.demo_close_step(commands) == 6
     commands[:, 4] = 0.02
     assert study.demo_close_step(commands) is None  # never closes
+
+
+def _lagging_dataset(steps: int = 12, close_at: int = 7):
+    """:func:`_dataset` with measured joints one step behind the commands (a servo that follows them)."""
+    ds = _dataset(steps, close_at)
+    ds.joints[0, 1:] = ds.commands[0, :-1]
+    return ds
+
+
+def test_the_references_put_the_offline_fit_on_a_scale():
+    ds = _lagging_dataset()
+    fit = study.dataset_fit("hold", study.HOLD, ds)
+    late = study.dataset_fit("late", study.PREVIOUS_COMMAND, ds)
+    assert list(fit["mode"]) == ["teacher"] and list(late["mode"]) == ["teacher"]
+    # Holding joints that lag by one step is the command one step late; both close one step late.
+    assert fit.mean_mm[0] == pytest.approx(late.mean_mm[0]) and fit.mean_mm[0] > 1.0
+    assert fit.close_offset_steps[0] == 1 and late.close_offset_steps[0] == 1
+    exact = study.sequence_fit(_Replay(ds.commands[0]), ds, 0, "teacher")
+    assert exact["close_offset_steps"] == 0 and exact["mean_mm"] == pytest.approx(0.0, abs=1e-9)
+    table = study.fit_summary_markdown(pd.concat([fit, late], ignore_index=True)).splitlines()
+    assert table[2] == f"| hold | teacher | {fit.mean_mm[0]:.1f} | {fit.near_close_mm[0]:.1f} | +1: 1 | – |"
+
+
+def test_a_hysteresis_policy_is_read_once_with_its_gripper_as_predicted(tiny_checkpoint):
+    """Fed the measured joints, the joints do not depend on the gripper's mode; its switch is the prediction's."""
+    import dataclasses
+
+    from movgrasp.data.dataset import load_dataset
+    from movgrasp.models import Policy
+
+    ds = load_dataset(tiny_checkpoint.parent.parent / "proposed.npz")
+    ck = Policy.from_checkpoint(tiny_checkpoint).checkpoint
+    opened, closed = float(ck.normalizer.upper[-1]), float(ck.normalizer.lower[-1])
+    predicted = study.sequence_fit(Policy(ck), ds, 0, "teacher").pop("outputs")  # the tiny policy sends it as predicted
+    closing = (opened - predicted[:, -1]) / (opened - closed)
+    above = float(closing.min() + 0.5 * (closing.max() - closing.min()))  # a threshold the prediction crosses
+    gripper = dataclasses.replace(ck.model_config.gripper, mode="hysteresis", close_above=above, open_below=0.0)
+    switched = Policy(dataclasses.replace(ck, model_config=dataclasses.replace(ck.model_config, gripper=gripper)))
+    raw = study._continuous_gripper(switched)
+    assert raw.checkpoint.model_config.gripper.mode == "continuous"
+    np.testing.assert_array_equal(study.sequence_fit(raw, ds, 0, "teacher").pop("outputs"), predicted)
+    sent = study.sequence_fit(switched, ds, 0, "teacher").pop("outputs")
+    np.testing.assert_array_equal(sent[:, :-1], predicted[:, :-1])
+    first = study._first_past(closing, above)
+    assert first is not None and np.flatnonzero(np.isclose(sent[:, -1], closed))[0] == first
+    assert study._first_past(np.array([0.0, 0.4, 0.5, 0.9]), 0.5) == 3
+    assert study._first_past(np.zeros(4), 0.5) is None
