@@ -426,6 +426,8 @@ eval:
   - E
   workers: 2
   batch_size: 20
+  executor: processes
+  ray_address: local
   max_step_change:
   - 0.35
   - 0.35

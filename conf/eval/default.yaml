@@ -16,6 +16,10 @@ taught_lanes: [A, C, E]
 workers: 2
 # Trials per lock-step batch: one env each, one batched policy call per control step.
 batch_size: 20
+# Where the workers run: processes (a local pool) | ray (Ray actors of 1 CPU each; the same trials).
+executor: processes
+# executor=ray: local (a private Ray of `workers` CPUs) | auto | host:port (a running cluster).
+ray_address: local
 # Largest change of each command entry per 0.1 s step: j1..j4 [rad], gripper [m].
 # 0.35 rad/step = 3.5 rad/s, under the XM430's 4.8 rad/s no-load speed; the gripper may
 # open or close fully within one step.

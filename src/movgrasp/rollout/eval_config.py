@@ -108,6 +108,8 @@ class EvalSettings(GridSettings):
     labels: LabelConfig | None = None
     event_lead_s: tuple[float, float] = EventConfig.lead_s
     torch_threads: int = VectorConfig.torch_threads
+    executor: str = VectorConfig.executor
+    ray_address: str = VectorConfig.ray_address
 
 
 def _positive(value: float, key: str) -> float:
@@ -141,7 +143,8 @@ def eval_config_from_mapping(raw: Mapping[str, Any], key: str = "eval", world: A
                       lanes_y=world.lanes, rpm_limits=world.rpm_limits)
     change = tuple(_positive(v, f"{key}.max_step_change[{i}]") for i, v in enumerate(s.max_step_change))
     loop = LoopConfig(max_step_change=change, record_images=s.record_images)
-    vector = VectorConfig(workers=s.workers, batch_size=s.batch_size, torch_threads=s.torch_threads).validate()
+    vector = VectorConfig(workers=s.workers, batch_size=s.batch_size, torch_threads=s.torch_threads,
+                          executor=s.executor, ray_address=s.ray_address).validate()
     labels = _checked_labels(LabelConfig() if s.labels is None else s.labels, f"{key}.labels")
     if s.video_format not in VIDEO_FORMATS:
         raise ConfigError(f"{key}.video_format: {s.video_format!r} (allowed: {', '.join(VIDEO_FORMATS)})")

@@ -21,6 +21,12 @@ trials changes nothing. The same trial run alone
 (:func:`movgrasp.rollout.loop.run_trial`), in any batch size and over any number of
 workers gives the same commands, states and outcome
 (``tests/rollout/test_batch_invariance.py``).
+
+With ``executor="ray"`` the same batches run on Ray actors instead of local processes: a
+private one-machine Ray (``ray_address="local"``) or a running cluster (``"auto"`` or
+``host:port``), one actor of 1 CPU per worker, each holding its policy and envs. Since the
+batches and their rows do not depend on where they run, the results are the same bits
+(``tests/rollout/test_ray_grid.py``).
 """
 
 from __future__ import annotations
@@ -135,6 +141,11 @@ class VectorConfig:
     batch_size: int = 20
     #: Threads per worker for torch (and the in-process run); 1 keeps N workers on N cores.
     torch_threads: int = 1
+    #: Where the workers run: ``processes`` (a local spawn pool) or ``ray`` (Ray actors).
+    executor: str = "processes"
+    #: With ``executor="ray"``: ``local`` starts a private Ray of ``workers`` CPUs here;
+    #: ``auto`` or ``host:port`` joins a running cluster (``ray start --head``).
+    ray_address: str = "local"
 
     def validate(self) -> "VectorConfig":
         for key in ("workers", "batch_size", "torch_threads"):
@@ -142,7 +153,15 @@ class VectorConfig:
             minimum = 0 if key == "workers" else 1
             if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
                 raise ConfigError(f"eval.{key}: expected an integer >= {minimum}, got {value!r}")
+        if self.executor not in EXECUTORS:
+            raise ConfigError(f"eval.executor: {self.executor!r} (allowed: {', '.join(EXECUTORS)})")
+        if not isinstance(self.ray_address, str) or not self.ray_address:
+            raise ConfigError(f"eval.ray_address: expected local, auto or host:port, got {self.ray_address!r}")
         return self
+
+
+#: Where :func:`run_batches` runs its workers.
+EXECUTORS = ("processes", "ray")
 
 
 def make_batches(jobs: Sequence[TrialJob], batch_size: int) -> list[list[int]]:
@@ -176,6 +195,9 @@ class _Worker:
             envs.append(self.env_factory(steps))
         return summarise(run_lockstep(envs, self.policy, jobs, self.loop))
 
+    def run_batch(self, key: Any, jobs: Sequence[TrialJob], summarise: Summarise) -> tuple[Any, Any]:
+        return key, self.run(jobs, summarise)
+
     def close(self) -> None:
         for envs in self.envs.values():
             for env in envs:
@@ -207,7 +229,7 @@ def _init_worker(policy_factory: PolicyFactory, env_factory: EnvFactory, loop: L
 def _run_batch(key: Any, jobs: Sequence[TrialJob], summarise: Summarise) -> tuple[Any, Any]:
     if _WORKER is None:  # the pool initializer sets it
         raise RuntimeError("rollout worker used before its initializer ran")
-    return key, _WORKER.run(jobs, summarise)
+    return key, _WORKER.run_batch(key, jobs, summarise)[1]
 
 
 def run_batches(
@@ -221,13 +243,17 @@ def run_batches(
     """Run each batch in lock-step; yield ``(key, summarise(logs))`` as batches finish.
 
     With ``vector.workers == 0`` everything runs here, in order; otherwise in a
-    ``spawn`` process pool of ``min(workers, len(batches))`` processes, in completion
-    order (callers order the results by key).
+    ``spawn`` process pool of ``min(workers, len(batches))`` processes, or as many Ray
+    actors (``vector.executor == "ray"``), in completion order (callers order the
+    results by key).
     """
     vector.validate()
     if not batches:
         return
     workers = min(vector.workers, len(batches))
+    if workers > 0 and vector.executor == "ray":
+        yield from _run_on_ray(batches, policy_factory, env_factory, summarise, loop, vector, workers)
+        return
     if workers == 0:
         previous = set_torch_threads(vector.torch_threads)
         worker = _Worker(policy_factory, env_factory, loop, vector.torch_threads)
@@ -259,7 +285,41 @@ def run_batches(
             raise
 
 
+def _run_on_ray(
+    batches: Mapping[Any, Sequence[TrialJob]],
+    policy_factory: PolicyFactory,
+    env_factory: EnvFactory,
+    summarise: Summarise,
+    loop: LoopConfig,
+    vector: VectorConfig,
+    workers: int,
+) -> Iterator[tuple[Any, Any]]:
+    """:func:`run_batches` on ``workers`` Ray actors (each 1 CPU, one :class:`_Worker`), in completion order."""
+    try:
+        import ray
+        from ray.util import ActorPool
+    except ImportError:
+        raise ConfigError("eval.executor: ray needs the ray package (make setup installs it)") from None
+    started = not ray.is_initialized()
+    if started:
+        if vector.ray_address == "local":
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=vector.ray_address, log_to_driver=False)
+    actors = [ray.remote(num_cpus=1)(_Worker).remote(policy_factory, env_factory, loop, vector.torch_threads)
+              for _ in range(workers)]
+    try:
+        pool = ActorPool(actors)
+        yield from pool.map_unordered(lambda actor, item: actor.run_batch.remote(item[0], item[1], summarise),
+                                      list(batches.items()))
+    finally:
+        for actor in actors:
+            ray.kill(actor)
+        if started:
+            ray.shutdown()
+
+
 __all__ = [
-    "EnvFactory", "PolicyFactory", "TrialJob", "VectorConfig", "make_batches", "run_batches", "run_lockstep",
-    "set_torch_threads",
+    "EXECUTORS", "EnvFactory", "PolicyFactory", "TrialJob", "VectorConfig", "make_batches", "run_batches",
+    "run_lockstep", "set_torch_threads",
 ]
