@@ -303,7 +303,7 @@ def _run_on_ray(
     started = not ray.is_initialized()
     if started:
         if vector.ray_address == "local":
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            ray.init(address="local", num_cpus=workers, include_dashboard=False, log_to_driver=False)
         else:
             ray.init(address=vector.ray_address, log_to_driver=False)
     actors = [ray.remote(num_cpus=1)(_Worker).remote(policy_factory, env_factory, loop, vector.torch_threads)
