@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYTHONHASHSEED := 0
 
-.PHONY: setup test test-fast smoke repro bench bench-repro params clean
+.PHONY: setup test test-fast smoke repro bench bench-repro bench-study params clean
 
 setup: $(STAMP)
 
@@ -49,6 +49,10 @@ bench: setup
 ## The full paper repro in a fresh clone of HEAD, timed (reports/benchmarks_repro.{json,md}); hours on 2 cores.
 bench-repro: setup
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m benchmarks.repro_wall $(if $(JOBS),--jobs $(JOBS))
+
+## One design-study configuration x 3 seeds in a fresh clone of HEAD, timed (reports/benchmarks_study.{json,md}); about 40 min on 2 cores.
+bench-study: setup
+	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m benchmarks.study_wall $(if $(JOBS),--jobs $(JOBS))
 
 clean:
 	rm -rf .smoke .pytest_cache .hypothesis

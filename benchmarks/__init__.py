@@ -14,6 +14,10 @@ Modules, one per measured concept:
 ``pipeline``   teaching logs, augmentation, training, evaluation grid, lock-step speed-up, repro
 ``report``     targets, the JSON document and the markdown table
 ``profiling``  cProfile of one episode / one lock-step batch (``--profile``)
+
+Two wall-time benchmarks run apart from ``make bench``, each in a fresh clone of HEAD:
+``repro_wall`` (``make bench-repro``, the full paper repro) and ``study_wall``
+(``make bench-study``, one design-study configuration over three seeds).
 """
 
 from __future__ import annotations
@@ -21,8 +25,10 @@ from __future__ import annotations
 import math
 import os
 import platform
+import subprocess
 import sys
 import time
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -118,3 +124,27 @@ def machine_info() -> dict[str, Any]:
 def finite(value: float) -> float | None:
     """``value`` rounded, or None when it is not a finite number (JSON has no NaN)."""
     return round(float(value), 6) if value is not None and math.isfinite(float(value)) else None
+
+
+def head_commit(repo: Path) -> str | None:
+    """The short hash of ``repo``'s HEAD, or None outside a git checkout."""
+    try:
+        return subprocess.run(["git", "-C", str(repo), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def fresh_clone(repo: Path, clone: Path, key: str) -> dict[str, str]:
+    """Clone ``repo``'s HEAD into ``clone`` (which must not exist; ``key`` names the option) with its venv.
+
+    Returns the environment for commands run there: the clone's ``src`` first on the path and
+    this interpreter's folder first on ``PATH`` (so ``dvc`` and ``python`` are this venv's).
+    """
+    if clone.exists():
+        raise SystemExit(f"{key} {clone}: already exists (a fresh clone is the point of the figure)")
+    subprocess.run(["git", "clone", "--quiet", str(repo), str(clone)], check=True)
+    venv = (repo / ".venv").resolve()
+    if venv.is_dir():
+        (clone / ".venv").symlink_to(venv)
+    return {**os.environ, "PYTHONPATH": str(clone / "src"), "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}

@@ -26,7 +26,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from benchmarks import machine_info
+from benchmarks import fresh_clone, head_commit, machine_info
 from movgrasp.io import write_json, write_text
 
 #: The goal for the full paper repro on this machine kind (2 cores, no GPU) [s].
@@ -109,30 +109,16 @@ def render_markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _commit(repo: Path) -> str | None:
-    try:
-        return subprocess.run(["git", "-C", str(repo), "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-
-
 def run_repro(repo: Path, clone: Path, jobs: int) -> tuple[str, str | None]:
     """Clone ``repo``'s HEAD into ``clone`` (which must not exist) and run the full repro there; its log."""
-    if clone.exists():
-        raise SystemExit(f"--clone {clone}: already exists (a fresh clone is the point of the figure)")
-    subprocess.run(["git", "clone", "--quiet", str(repo), str(clone)], check=True)
-    venv = (repo / ".venv").resolve()
-    if venv.is_dir():
-        (clone / ".venv").symlink_to(venv)
-    env = {**os.environ, "PYTHONPATH": str(clone / "src"), "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}
+    env = fresh_clone(repo, clone, "--clone")
     log_path = clone / "repro.log"
     with open(log_path, "w") as log:
         code = subprocess.run([sys.executable, "-m", "movgrasp.parallel_repro", "--jobs", str(jobs)], cwd=clone,
                               env=env, stdout=log, stderr=subprocess.STDOUT).returncode
     if code != 0:
         raise SystemExit(f"the repro in {clone} failed (exit {code}); see {log_path}")
-    return log_path.read_text(), _commit(clone)
+    return log_path.read_text(), head_commit(clone)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -130,3 +130,23 @@ def test_repro_wall_clones_runs_the_repro_and_reports_each_stage(tmp_path):
     unfinished.write_text("[    1.0 s] done   a  (1.0 s)\n")
     with pytest.raises(SystemExit, match="did not finish"):
         repro_wall(["--from-log", str(unfinished), "--out", str(out)])
+
+
+# --- one design-study configuration's wall time (benchmarks.study_wall); the real sweep is tests/rollout/test_ablate.py
+
+
+def test_study_wall_names_the_record_that_is_wrong(tmp_path):
+    from benchmarks.study_wall import main as study_wall
+
+    with pytest.raises(SystemExit, match="no \\*/results/ablate.json"):
+        study_wall(["--from-sweep", str(tmp_path), "--out", str(tmp_path / "out")])
+    record = tmp_path / "0" / "results" / "ablate.json"
+    record.parent.mkdir(parents=True)
+    record.write_text('{"started": 1.0, "finished": 5.0, "train_s": 2.0, "validate_s": 1.0, "evaluate_s": 1.0}')
+    with pytest.raises(SystemExit, match="0/results/ablate.json: missing or non-numeric total_s"):
+        study_wall(["--from-sweep", str(tmp_path), "--out", str(tmp_path / "out")])
+    with pytest.raises(SystemExit, match="--seeds 'a,b'"):
+        study_wall(["--from-sweep", str(tmp_path), "--seeds", "a,b"])
+    with pytest.raises(SystemExit, match="--datasets and --raw go together"):
+        study_wall(["--datasets", str(tmp_path)])
+    assert not (tmp_path / "out").exists()  # nothing half-written

@@ -68,3 +68,21 @@ def test_a_design_job_validates_the_run_it_trained_before_evaluating(tiny_checkp
     assert len(trials) == 2 and set(trials.condition) == {"fixed-100"}
     # Nothing was written outside the job folders.
     assert not (tmp_path / "models").exists() and not (tmp_path / "results").exists()
+
+    # Each job records what it cost; only the validated job spent time validating.
+    times = [json.loads((job / "results" / "ablate.json").read_text()) for job in (best, validated)]
+    for t in times:
+        assert t["train_s"] > 0 and t["evaluate_s"] > 0 and t["finished"] > t["started"]
+        assert t["total_s"] >= t["train_s"] + t["validate_s"] + t["evaluate_s"] - 0.01
+    assert times[1]["validate_s"] > times[0]["validate_s"]
+
+    # benchmarks.study_wall reads those records: the sweep from its first start to its last end.
+    from benchmarks.study_wall import main as study_wall
+
+    out = tmp_path / "bench"
+    assert study_wall(["--from-sweep", str(tmp_path / "sweep"), "--seeds", "0", "--jobs", "1", "--out", str(out)]) == 0
+    bench = json.loads((out / "benchmarks_study.json").read_text())
+    assert bench["jobs_run"] == 2 and set(bench["job_s"]) == {"0", "1"}
+    assert bench["wall_s"] == pytest.approx(max(t["finished"] for t in times) - min(t["started"] for t in times), abs=0.1)
+    assert bench["configuration_s"] == pytest.approx(bench["wall_s"] / 2, abs=0.1)  # one seed per configuration, two jobs
+    assert "One configuration × 1 seeds" in (out / "benchmarks_study.md").read_text()
