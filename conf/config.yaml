@@ -49,4 +49,4 @@ hydra:
     dir: sweeps/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
   launcher:
-    n_jobs: 2
+    n_jobs: -1   # joblib: one job per core (-1 = every core); hydra.launcher.n_jobs=N to override
