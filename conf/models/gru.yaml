@@ -1,7 +1,7 @@
 # The paper's model with a GRU in place of the LSTM (section III-B names GRU as an alternative).
 kind: gru
 encoder:
-  kind: keypoint      # keypoint (spatial softmax, EIPL SARNN) | cnn (plain CNN, EIPL CNNRNN)
+  kind: keypoint      # keypoint (spatial softmax, EIPL SARNN) | cnn (plain CNN, EIPL CNNRNN) | centroid (red pixels, no weights: a diagnostic)
   channels: [8, 16, 16]   # output channels per convolution (EIPL SARNN: 16, 32 at full resolution; fewer here for CPU speed)
   strides: [2, 2, 1]      # one stride per convolution
   kernel_size: 3

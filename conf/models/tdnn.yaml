@@ -1,7 +1,7 @@
 # The paper's proposed fix for the baseline (section V): the same feed-forward net fed frames t-1 and t.
 kind: tdnn
 encoder:
-  kind: keypoint      # keypoint (spatial softmax, EIPL SARNN) | cnn (plain CNN, EIPL CNNRNN)
+  kind: keypoint      # keypoint (spatial softmax, EIPL SARNN) | cnn (plain CNN, EIPL CNNRNN) | centroid (red pixels, no weights: a diagnostic)
   channels: [8, 16, 16]   # output channels per convolution (EIPL SARNN: 16, 32 at full resolution; fewer here for CPU speed)
   strides: [2, 2, 1]      # one stride per convolution
   kernel_size: 3

@@ -13,6 +13,11 @@ from typing import Sequence
 #: Camera frame (rows, columns, RGB channels): the paper's 64x128 images (Sec. IV-A), read by the
 #: twin's camera, the hardware camera, the raw-log format and the models.
 IMAGE_SHAPE: tuple[int, int, int] = (64, 128, 3)
+#: A pixel belongs to the red taught object when its red channel exceeds its green one by this much
+#: (uint8 units): the object mask of the attention figures and of the ``centroid`` image encoder.
+RED_MARGIN = 60
+#: A frame shows the object when at least this many of its pixels are red.
+MIN_OBJECT_PIXELS = 8
 #: Lanes across the belt (paper Fig. 3(b)), A nearest the robot; the index is part of the trial seed
 #: (:func:`movgrasp.rollout.grid.trial_seed`: never reorder).
 LANES: tuple[str, ...] = ("A", "B", "C", "D", "E")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 import yaml
@@ -160,3 +161,25 @@ def test_opponent_colour_input_ignores_brightness_and_keeps_colour():
     assert not torch.allclose(stack(red), stack(grey_dark))
     with pytest.raises(ConfigError, match=r"models.x.encoder.colour: 'hsv'"):
         model_config_from_mapping({"encoder": {"colour": "hsv"}}, "models.x")
+
+
+def test_centroid_encoder_reads_the_red_pixels_position_and_has_no_weights():
+    from movgrasp.analysis.attention import object_x
+    from movgrasp.models.encoders import CentroidEncoder, EncoderConfig, image_input
+
+    frames = np.full((3, 64, 128, 3), 90, dtype=np.uint8)  # grey belt
+    frames[0, 10:14, 100:106] = (220, 30, 30)  # a red blob: rows 10-13, columns 100-105
+    frames[1, 40:44, 20:24] = (220, 30, 30)
+    frames[1, 40:44, 30:34] = (90, 200, 90)  # green is not the object
+    # frame 2 shows no object
+    encoder = CentroidEncoder(EncoderConfig(kind="centroid"), 64, 128)
+    assert not list(encoder.parameters()) and encoder.state_dict() == {}
+    f = encoder(image_input(torch.from_numpy(frames)))
+    assert f.shape == (3, 3) == (3, EncoderConfig(kind="centroid").output_dim)
+    assert torch.allclose(f[0], torch.tensor([102.5 / 127, 11.5 / 63, 1.0]))
+    assert torch.allclose(f[1], torch.tensor([21.5 / 127, 41.5 / 63, 1.0]))
+    assert torch.equal(f[2], torch.zeros(3))
+    # the same mask as the attention figures' object position
+    assert np.allclose(object_x(frames)[:2], f[:2, 0].numpy())
+    # each frame's features are the same bits alone as in a batch
+    assert torch.equal(encoder(image_input(torch.from_numpy(frames[1:2])))[0], f[1])

@@ -63,6 +63,7 @@ def _run(policy: Policy, images: np.ndarray, joints: np.ndarray, ids: list[int])
 CASES = {
     **{kind: dict(cfg=tiny_model_config(kind)) for kind in MODEL_KINDS},
     "cnn-encoder": dict(cfg=tiny_model_config("lstm", encoder="cnn")),
+    "centroid-encoder": dict(cfg=tiny_model_config("gru", encoder="centroid")),
     "opponent-colour": dict(cfg=ModelConfig(kind="gru", encoder=EncoderConfig(channels=[4, 8], strides=[2, 2], num_keypoints=4, colour="opponent"), hidden_dim=7)),
     "paper-lstm": dict(cfg=ModelConfig(kind="lstm")),
     "mixing": dict(cfg=tiny_model_config("lstm"), input_mixing=0.5),

@@ -95,6 +95,26 @@ def test_frozen_encoder_keeps_pretrained_weights(datasets_dir, tmp_path):
     assert not all(torch.equal(got[k], want[k]) for k in want)
 
 
+def test_centroid_encoder_trains_end_to_end_and_refuses_pretraining(datasets_dir, tmp_path):
+    def train(out, pretrain):
+        return train_model(
+            name="lstm", method="proposed", seed=0, model_cfg=tiny_model_config("lstm", encoder="centroid"),
+            train_cfg=TrainConfig(max_epochs=2, lr=0.01, checkpoint_every_n_epochs=1, pretrain=pretrain),
+            trainer_cfg=TrainerConfig(), train_path=datasets_dir / "proposed.npz",
+            val_path=datasets_dir / "test.npz", out_dir=out,
+        )
+
+    with pytest.raises(ConfigError, match="train.pretrain.steps: 5, but the centroid encoder has no weights"):
+        train(tmp_path / "pre", PretrainConfig(steps=5, batch_size=8))
+    assert not (tmp_path / "pre" / "last.ckpt").exists()
+    metrics = train(tmp_path / "run", PretrainConfig())
+    assert np.isfinite(metrics["val_loss"])
+    policy = Policy.from_checkpoint(tmp_path / "run" / "last.ckpt")
+    frame = np.full((64, 128, 3), 90, dtype=np.uint8)
+    frame[20:24, 60:64] = (220, 30, 30)
+    assert policy.step(frame, np.zeros(5, np.float32)).shape == (5,)
+
+
 def test_free_running_loss_is_reported(datasets_dir, tmp_path):
     metrics = _train(datasets_dir, tmp_path / "run", PretrainConfig(), epochs=2)
     stored = json.loads((tmp_path / "run" / "metrics.json").read_text())

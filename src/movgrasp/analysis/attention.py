@@ -31,10 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-#: A pixel is the object's when its red channel exceeds green by this much (uint8 units).
-RED_MARGIN = 60
-#: Frames with fewer object pixels than this do not count for tracking.
-MIN_PIXELS = 8
+from movgrasp.vocabulary import MIN_OBJECT_PIXELS as MIN_PIXELS  # frames with fewer red pixels do not count
+from movgrasp.vocabulary import RED_MARGIN
 
 
 def object_mask(images: np.ndarray, margin: int = RED_MARGIN) -> np.ndarray:

@@ -12,6 +12,12 @@ encoders are provided, chosen by :attr:`EncoderConfig.kind`:
 ``cnn``
     A plain CNN as in EIPL's CNNRNN: the same convolution stack, flattened, then a
     linear layer to ``feature_dim`` features.
+``centroid``
+    No weights: f_t = (x, y, seen), the centroid of the frame's red pixels in [0, 1] and
+    whether any are in view. A diagnostic, not a learned encoder: it gives the policy the
+    object's image position as exactly as the pixels hold it (the taught object is red, as
+    in the paper), so a design study can tell failures of perception from failures of
+    control.
 
 Shapes use F for the number of frames (unique frames during training, the batch at
 run time), C/H/W for channels/height/width.
@@ -25,8 +31,9 @@ import torch
 from torch import nn
 
 from movgrasp.errors import ConfigError
+from movgrasp.vocabulary import MIN_OBJECT_PIXELS, RED_MARGIN
 
-ENCODER_KINDS = ("keypoint", "cnn")
+ENCODER_KINDS = ("keypoint", "cnn", "centroid")
 #: ``rgb``: the frame as it is; ``opponent``: each pixel minus its mean over the three
 #: channels (colour without brightness), so grey belt, floor and arm are near zero and a
 #: coloured object stands out.
@@ -37,7 +44,7 @@ COLOUR_INPUTS = ("rgb", "opponent")
 class EncoderConfig:
     """Image encoder hyper-parameters (``models.<name>.encoder`` in the config)."""
 
-    kind: str = "keypoint"  # keypoint (EIPL SARNN spatial softmax) | cnn (EIPL CNNRNN)
+    kind: str = "keypoint"  # keypoint (EIPL SARNN spatial softmax) | cnn (EIPL CNNRNN) | centroid (red pixels, no weights)
     # Output channels of each convolution. EIPL's SARNN uses 16, 32 at full resolution;
     # here fewer channels and two stride-2 layers keep a full-batch training step near
     # 0.1 s and a control step well under 1 ms on a 2-core CPU.
@@ -75,6 +82,8 @@ class EncoderConfig:
     @property
     def output_dim(self) -> int:
         """Size of f_t."""
+        if self.kind == "centroid":
+            return CentroidEncoder.OUTPUT_DIM
         return 2 * self.num_keypoints if self.kind == "keypoint" else self.feature_dim
 
 
@@ -183,10 +192,42 @@ class CNNEncoder(nn.Module):
         return self.project(self.convs(images))  # [F, feature_dim]
 
 
+class CentroidEncoder(nn.Module):
+    """The red pixels' centroid, without weights: [F, 3, H, W] in [0, 1] -> [F, 3] as (x, y, seen).
+
+    x and y are the mean column and row of the red pixels, scaled to [0, 1]; ``seen`` is 1
+    when at least :data:`MIN_OBJECT_PIXELS` pixels are red, rising linearly from 0 below
+    that (x = y = 0 when none are). Element-wise products and sums only, so each frame's
+    features are the same bits whatever the batch.
+    """
+
+    OUTPUT_DIM = 3
+
+    def __init__(self, cfg: EncoderConfig, image_height: int, image_width: int, in_channels: int = 3) -> None:
+        super().__init__()
+        if in_channels < 2:
+            raise ConfigError(f"encoder.kind centroid: needs red and green channels, the frames have {in_channels}")
+        self.register_buffer("cols", torch.linspace(0.0, 1.0, image_width), persistent=False)
+        self.register_buffer("rows", torch.linspace(0.0, 1.0, image_height), persistent=False)
+        self.margin = RED_MARGIN / 255.0
+        self.output_dim = self.OUTPUT_DIM
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        red = ((images[:, 0] - images[:, 1]) > self.margin).to(images.dtype)  # [F, H, W]
+        count = red.sum(dim=(1, 2))
+        safe = count.clamp(min=1.0)
+        x = (red.sum(dim=1) * self.cols).sum(dim=1) / safe
+        y = (red.sum(dim=2) * self.rows).sum(dim=1) / safe
+        seen = (count / MIN_OBJECT_PIXELS).clamp(max=1.0)
+        return torch.stack((x, y, seen), dim=1)
+
+
 def build_encoder(cfg: EncoderConfig, image_height: int, image_width: int, in_channels: int = 3) -> nn.Module:
     """The encoder named by ``cfg.kind``."""
     if cfg.kind == "keypoint":
         return KeypointEncoder(cfg, image_height, image_width, in_channels)
     if cfg.kind == "cnn":
         return CNNEncoder(cfg, image_height, image_width, in_channels)
+    if cfg.kind == "centroid":
+        return CentroidEncoder(cfg, image_height, image_width, in_channels)
     raise ConfigError(f"encoder.kind: {cfg.kind!r} is not an encoder kind (allowed: {', '.join(ENCODER_KINDS)})")

@@ -13,7 +13,7 @@ import torch
 from pytorch_lightning.loggers import CSVLogger
 from pytorch_lightning.utilities.exceptions import SIGTERMException
 
-from movgrasp.errors import CheckpointError
+from movgrasp.errors import CheckpointError, ConfigError
 from movgrasp.io import write_csv, write_json
 from movgrasp.models.callbacks import AtomicCheckpointIO, BestCheckpoint, EpochSnapshots, LastCheckpoint
 from movgrasp.models.checkpoint import SNAPSHOT_DIR, JointNormalizer, load_checkpoint
@@ -96,6 +96,9 @@ def train_model(
     pl.seed_everything(seed, workers=True, verbose=False)
     module = MotionLightningModule(model_cfg, train_cfg, normalizer, name=name, method=method, seed=seed, out_dir=out_dir)
     pretrain_metrics: dict[str, float] = {}
+    if train_cfg.pretrain.steps > 0 and not any(p.requires_grad for p in module.model.encoder.parameters()):
+        raise ConfigError(f"train.pretrain.steps: {train_cfg.pretrain.steps}, but the {model_cfg.encoder.kind} encoder "
+                          f"has no weights to pre-train (set 0)")
     if train_cfg.pretrain.steps > 0 and ckpt_path is None:  # a resumed run has its encoder in last.ckpt
         pretrain_metrics = pretrain_encoder(
             module.model.encoder, model_cfg.encoder, train_ds.frames, train_cfg.pretrain, seed,
