@@ -213,6 +213,7 @@ augment:
     - 15
   length: 140
   crop_delayed_tail: true
+  joint_timing: kept_step
   fps: 10.0
   input_dir: data/raw
   output_dir: data/datasets

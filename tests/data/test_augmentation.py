@@ -31,6 +31,7 @@ from movgrasp.data.augmentation import (
     change_step,
     exact_ratio,
     grasp_step,
+    joint_steps,
     pad_to_length,
     phase_indices,
     speed_indices,
@@ -350,3 +351,20 @@ def test_config_from_dict_rejects_unknown_keys():
         augment_config_from_dict({"proposed": {"source": "slow", "ratios": [1.0]}})
     with pytest.raises(ConfigError, match=r"augment.test.speed_ratios: must be a list"):
         augment_config_from_dict({"test": {"source": "slow", "speed_ratios": 1.5}})
+
+
+# --- joint timing (this project's option) ----------------------------------------------------
+
+
+def test_joint_timing_after_the_previous_command():
+    steps = np.array([0, 0, 0, 2, 4, 6, 8, 8, 8])  # a delay of 2, ratio 2, end padding of 2
+    mask = np.array([True] * 7 + [False] * 2)
+    assert joint_steps(steps).tolist() == steps.tolist()  # the paper: the kept steps' joints
+    # one source step after the previous kept step; a delay's copies, and the padding, repeat
+    assert joint_steps(steps, "after_previous_command", mask).tolist() == [0, 0, 0, 1, 3, 5, 7, 7, 7]
+    ratio_one = np.arange(6)
+    assert joint_steps(ratio_one, "after_previous_command").tolist() == ratio_one.tolist()  # unchanged at ratio 1
+    three_halves = speed_indices(9, 1.5)  # 0 1 3 4 6 7
+    assert joint_steps(three_halves, "after_previous_command").tolist() == [0, 1, 2, 4, 5, 7]
+    with pytest.raises(ConfigError, match="augment.joint_timing: 'late'"):
+        joint_steps(steps, "late")

@@ -116,6 +116,26 @@ def test_every_frame_and_joint_is_the_source_step_at_the_right_index(raw, tmp_pa
         assert int(ds.mask[i].sum()) == min(d + len(fast), 40)
 
 
+def test_joint_timing_moves_only_the_joints_and_only_where_steps_were_skipped(raw, tmp_path):
+    from movgrasp.data.augmentation import joint_steps
+
+    plain = build_datasets(small_config(tmp_path))
+    timed = build_datasets(small_config(tmp_path, joint_timing="after_previous_command"))
+    for name in ("proposed", "test"):
+        a, b = plain[name], timed[name]
+        np.testing.assert_array_equal(a.frame_index, b.frame_index)
+        np.testing.assert_array_equal(a.commands, b.commands)
+        for i in range(len(a)):
+            src = make_episode(40, int(a.source[i]))
+            kept = np.array([decode(f)[1] for f in a.images(i)])
+            np.testing.assert_array_equal(b.joints[i], src.joints[joint_steps(kept, "after_previous_command", a.mask[i])])
+            assert np.array_equal(a.joints[i], b.joints[i]) == (float(a.speed_ratio[i]) == 1.0)
+        assert b.meta["config"]["joint_timing"] == "after_previous_command" and "joint_timing" not in a.meta["config"]
+    np.testing.assert_array_equal(plain["conventional"].joints, timed["conventional"].joints)  # ratio 1: as taught
+    with pytest.raises(ConfigError, match="augment.joint_timing"):
+        build_datasets(small_config(tmp_path, joint_timing="early"))
+
+
 def test_speed_change_sequences_play_the_source_at_the_changed_rate(tmp_path):
     from movgrasp.data.augmentation import change_indices, change_step
 

@@ -40,6 +40,16 @@ The rules, for a source of ``T`` steps recorded at ``fps`` (10 Hz):
   before the object arrives. The grid adds sources × changes × leads × delays after the
   fixed-ratio entries of each source.
 
+* **joint timing** (:func:`joint_steps`; this project's option, ``augment.joint_timing``,
+  off in the paper config): down-sampling keeps the source's measured joints of each kept
+  step, where the slow arm had already followed the commands of the skipped steps. At ratio
+  2 they lie half-way between the previous and the current command, while an arm that runs
+  the sped-up sequence reads, one control period after a command, about that command (the
+  twin's servo settles within a step). ``after_previous_command`` takes each step's joints
+  from one source step after the previous kept step instead, as the arm would read them; at
+  ratio 1 that is the kept step itself, so the data do not change there. Images and commands
+  stay at the kept steps.
+
 All functions are pure numpy and raise :class:`movgrasp.errors.ConfigError` whose
 message names the config key (``key=`` argument) and what is allowed.
 """
@@ -122,6 +132,31 @@ def phase_indices(indices: np.ndarray, delay_steps: int, key: str = "delay_steps
             f"at least {MIN_STEPS} must remain (use a delay >= {MIN_STEPS - len(indices)})"
         )
     return indices[-d:]
+
+
+#: ``augment.joint_timing`` values: the measured joints of the kept step (the paper), or those one
+#: source step after the previous kept step (where the arm reads them when the sequence is run).
+JOINT_TIMINGS = ("kept_step", "after_previous_command")
+
+
+def joint_steps(steps: np.ndarray, timing: str = "kept_step", mask: np.ndarray | None = None,
+                key: str = "augment.joint_timing") -> np.ndarray:
+    """The source steps whose measured joints go with output steps ``steps`` (int64 [length]).
+
+    ``kept_step``: ``steps`` themselves. ``after_previous_command``: ``min(steps[t-1] + 1, steps[t])``
+    from t = 1 (step 0 and a delay's copies of the first step keep their own); the end padding
+    (``mask`` False) repeats the last real step's, as the dataset's other keys do.
+    """
+    if timing not in JOINT_TIMINGS:
+        raise ConfigError(f"{key}: {timing!r} (allowed: {', '.join(JOINT_TIMINGS)})")
+    steps = np.asarray(steps, dtype=np.int64)
+    if timing == "kept_step" or len(steps) < 2:
+        return steps
+    out = np.concatenate([steps[:1], np.minimum(steps[:-1] + 1, steps[1:])])
+    if mask is not None and not np.all(mask):
+        real = np.nonzero(mask)[0]
+        out[real[-1] + 1:] = out[real[-1]]
+    return out
 
 
 def augment_indices(n_steps: int, speed_ratio: float, delay_steps: int) -> np.ndarray:
@@ -347,6 +382,7 @@ class AugmentConfig:
     test: DatasetSpec = DatasetSpec("slow", (1.25, 1.75), (5, 15))
     length: int | None = 140  # steps per sequence; null = longest source
     crop_delayed_tail: bool = True  # a delay shifts inside the window: drop steps it pushes past `length`
+    joint_timing: str = "kept_step"  # kept_step (the paper) | after_previous_command (JOINT_TIMINGS)
     fps: float = 10.0  # control rate of the sources and of the output time grid [Hz]
     input_dir: str = "data/raw"  # raw logs, one folder per teach set
     output_dir: str = "data/datasets"  # <name>.npz per dataset + summary.json
