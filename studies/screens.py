@@ -27,6 +27,8 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
+from movgrasp.analysis.trials import labelled_folders
+
 #: Screens: (column, where it comes from, how it is read). Losses should correlate negatively.
 SCREENS = (
     ("validation_rate", "validate stage: closed-loop success of the chosen checkpoint", "higher is better"),
@@ -138,14 +140,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--trials", type=int, default=10, help="the first trials per cell (0: all), alike for every run")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
-    folders = []
-    for item in args.folder:
-        label, sep, folder = item.partition("=")
-        if not sep or not label or not folder:
-            raise SystemExit(f"--folder {item!r}: expected LABEL=FOLDER")
-        if not (Path(folder) / "results").is_dir() or not (Path(folder) / "models").is_dir():
-            raise SystemExit(f"--folder {item!r}: {folder} has no models/ and results/ folders")
-        folders.append((label, Path(folder)))
+    try:
+        folders = labelled_folders(args.folder, ("models", "results"))
+    except ValueError as exc:
+        raise SystemExit(str(exc)) from None
     rows = [row for label, folder in folders for row in collect(label, folder, args.task, args.trials)]
     if not rows:
         raise SystemExit(f"no run in {', '.join(str(f) for _, f in folders)} has both {args.task} trials and training metrics")

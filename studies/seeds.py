@@ -27,6 +27,7 @@ from typing import Any, Sequence
 
 import pandas as pd
 
+from movgrasp.analysis.trials import labelled_folders
 from movgrasp.vocabulary import FAILURE_LABELS
 
 #: Belt conditions whose speeds the augmented training data hold (speed ratios 1, 1.5, 2 of 50 rpm).
@@ -134,14 +135,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--runs", default="*", help="only runs whose name matches this glob (e.g. 'proposed-lstm-*')")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
-    folders = []
-    for item in args.folder:
-        label, sep, folder = item.partition("=")
-        if not sep or not label or not folder:
-            raise SystemExit(f"--folder {item!r}: expected LABEL=FOLDER")
-        if not (Path(folder) / "results").is_dir():
-            raise SystemExit(f"--folder {item!r}: {folder} has no results/ folder")
-        folders.append((label, Path(folder)))
+    try:
+        folders = labelled_folders(args.folder, ("results",))
+    except ValueError as exc:
+        raise SystemExit(str(exc)) from None
     df = collect(folders, args.trials, args.runs)
     if df.empty:
         raise SystemExit(f"no run in {', '.join(str(f) for _, f in folders)} has Table I trials")

@@ -190,6 +190,24 @@ def find_trials(root: str | Path) -> list[Path]:
     return sorted(found)
 
 
+def labelled_folders(items: Sequence[str], required: Sequence[str] = ("results",)) -> list[tuple[str, Path]]:
+    """``LABEL=FOLDER`` arguments (the design-study scripts' ``--folder``) as (label, folder) pairs.
+
+    Each folder must hold the ``required`` subfolders (a run folder as the pipeline lays it out);
+    raises ValueError naming the argument otherwise.
+    """
+    out = []
+    for item in items:
+        label, sep, folder = item.partition("=")
+        if not sep or not label or not folder:
+            raise ValueError(f"--folder {item!r}: expected LABEL=FOLDER")
+        if not all((Path(folder) / name).is_dir() for name in required):
+            names = " and ".join(f"{name}/" for name in required)
+            raise ValueError(f"--folder {item!r}: {folder} has no {names} folder{'s' if len(required) > 1 else ''}")
+        out.append((label, Path(folder)))
+    return out
+
+
 def has_collisions(trials: pd.DataFrame) -> bool:
     """True when two files hold the same trial key (e.g. sweep jobs evaluating one policy twice)."""
     return bool(trials.duplicated(list(_KEY)).any())
