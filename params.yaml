@@ -374,6 +374,7 @@ train:
   closing_window:
   - 8
   - 2
+  object_keypoint_weight: 0.0
   val_dataset: test
   num_workers: 0
   num_threads: 1

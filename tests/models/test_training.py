@@ -22,13 +22,13 @@ from tiny_data import make_dataset, tiny_model_config
 EPOCHS = 12
 
 
-def run(datasets_dir: Path, out_dir: Path, kind: str = "lstm", seed: int = 0, **train) -> dict:
+def run(datasets_dir: Path, out_dir: Path, kind: str = "lstm", seed: int = 0, model_cfg=None, **train) -> dict:
     cfg = TrainConfig(**{"max_epochs": EPOCHS, "lr": 0.01, "checkpoint_every_n_epochs": 1, **train})
     return train_model(
         name=kind,
         method="proposed",
         seed=seed,
-        model_cfg=tiny_model_config(kind),
+        model_cfg=model_cfg or tiny_model_config(kind),
         train_cfg=cfg,
         trainer_cfg=TrainerConfig(),
         train_path=datasets_dir / "proposed.npz",
@@ -193,3 +193,52 @@ def test_bad_train_config():
         train_config_from_mapping({"snapshot_every_n_epochs": 15})
     with pytest.raises(ConfigError, match=r"train: unknown keys \[.max_epoch.\]"):
         train_config_from_mapping({"max_epoch": 3})
+
+
+def _keypoint_distance(run_dir: Path, datasets_dir: Path) -> float:
+    """Mean distance of the first keypoint to the red square over the training frames."""
+    from movgrasp.data.dataset import load_dataset
+    from movgrasp.models.encoders import image_input, red_centroid
+
+    policy = Policy.from_checkpoint(run_dir / "last.ckpt")
+    frames = image_input(torch.from_numpy(load_dataset(datasets_dir / "proposed.npz").frames))
+    with torch.no_grad():
+        points = policy.model.encode(frames)[:, :2]
+    return float((points - red_centroid(frames)[:, :2]).norm(dim=1).mean())
+
+
+def test_object_keypoint_loss_pulls_the_first_keypoint_onto_the_object(datasets_dir, tmp_path):
+    # The project's softer spatial softmax (conf/design/project.yaml): at EIPL's 1e-4 the
+    # maps are one-hot and no gradient reaches the keypoints.
+    model = tiny_model_config()
+    model = dataclasses.replace(model, encoder=dataclasses.replace(model.encoder, temperature=0.05))
+    common = {"max_epochs": 40, "input_mixing": 1.0, "model_cfg": model}
+    run(datasets_dir, tmp_path / "off", **common)
+    run(datasets_dir, tmp_path / "on", object_keypoint_weight=10.0, **common)
+    off, on = _keypoint_distance(tmp_path / "off", datasets_dir), _keypoint_distance(tmp_path / "on", datasets_dir)
+    assert on < 0.5 * off and on < 0.1, (on, off)
+    assert "train_object_loss" in pd.read_csv(tmp_path / "on" / "metrics.csv").columns
+
+
+def test_object_keypoint_loss_values():
+    from movgrasp.models.lightning_module import object_keypoint_loss
+
+    images = torch.zeros(3, 3, 8, 16)
+    images[0, 0, 2:4, 4:8] = 1.0  # a red patch in frame 0; frames 1 and 2 show nothing red
+    label_x, label_y = 5.5 / 15, 2.5 / 7
+    exact = torch.tensor([[label_x, label_y, 0.9, 0.9]] + [[0.1, 0.1, 0.5, 0.5]] * 2)
+    assert float(object_keypoint_loss(exact, images)) == pytest.approx(0.0, abs=1e-6)  # frames without the object don't count
+    off = exact.clone()
+    off[0, 0] += 0.3
+    assert float(object_keypoint_loss(off, images)) == pytest.approx(0.09, rel=1e-4)
+    assert float(object_keypoint_loss(off, torch.zeros(3, 3, 8, 16))) == 0.0
+
+
+def test_object_keypoint_loss_needs_keypoints(datasets_dir, tmp_path):
+    with pytest.raises(ConfigError, match=r"train.object_keypoint_weight: 1.0, but the cnn encoder has no keypoints"):
+        train_model(
+            name="lstm", method="proposed", seed=0, model_cfg=tiny_model_config("lstm", encoder="cnn"),
+            train_cfg=TrainConfig(max_epochs=1, object_keypoint_weight=1.0), trainer_cfg=TrainerConfig(),
+            train_path=datasets_dir / "proposed.npz", val_path=datasets_dir / "test.npz", out_dir=tmp_path / "cnn",
+        )
+    assert not (tmp_path / "cnn").exists()

@@ -207,19 +207,30 @@ class CentroidEncoder(nn.Module):
         super().__init__()
         if in_channels < 2:
             raise ConfigError(f"encoder.kind centroid: needs red and green channels, the frames have {in_channels}")
-        self.register_buffer("cols", torch.linspace(0.0, 1.0, image_width), persistent=False)
-        self.register_buffer("rows", torch.linspace(0.0, 1.0, image_height), persistent=False)
-        self.margin = RED_MARGIN / 255.0
         self.output_dim = self.OUTPUT_DIM
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        red = ((images[:, 0] - images[:, 1]) > self.margin).to(images.dtype)  # [F, H, W]
-        count = red.sum(dim=(1, 2))
-        safe = count.clamp(min=1.0)
-        x = (red.sum(dim=1) * self.cols).sum(dim=1) / safe
-        y = (red.sum(dim=2) * self.rows).sum(dim=1) / safe
-        seen = (count / MIN_OBJECT_PIXELS).clamp(max=1.0)
-        return torch.stack((x, y, seen), dim=1)
+        return red_centroid(images)
+
+
+def red_centroid(images: torch.Tensor) -> torch.Tensor:
+    """(x, y, seen) [F, 3] of the red pixels in frames [F, C, H, W] scaled to [0, 1].
+
+    The :class:`CentroidEncoder`'s features, and the label of the object-keypoint loss
+    (``train.object_keypoint_weight``): a red pixel's red channel exceeds its green one by
+    :data:`RED_MARGIN`; x and y are their mean column and row scaled to [0, 1] (0 when
+    none are red); ``seen`` rises linearly to 1 at :data:`MIN_OBJECT_PIXELS` red pixels.
+    """
+    _, _, height, width = images.shape
+    cols = torch.linspace(0.0, 1.0, width, device=images.device, dtype=images.dtype)
+    rows = torch.linspace(0.0, 1.0, height, device=images.device, dtype=images.dtype)
+    red = ((images[:, 0] - images[:, 1]) > RED_MARGIN / 255.0).to(images.dtype)  # [F, H, W]
+    count = red.sum(dim=(1, 2))
+    safe = count.clamp(min=1.0)
+    x = (red.sum(dim=1) * cols).sum(dim=1) / safe
+    y = (red.sum(dim=2) * rows).sum(dim=1) / safe
+    seen = (count / MIN_OBJECT_PIXELS).clamp(max=1.0)
+    return torch.stack((x, y, seen), dim=1)
 
 
 def build_encoder(cfg: EncoderConfig, image_height: int, image_width: int, in_channels: int = 3) -> nn.Module:

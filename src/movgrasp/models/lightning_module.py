@@ -38,6 +38,7 @@ from movgrasp.models.checkpoint import (
     checkpoint_meta,
     load_checkpoint,
 )
+from movgrasp.models.encoders import red_centroid
 from movgrasp.models.networks import MIXING_MODES, ModelConfig, build_model
 from movgrasp.models.pretrain import PretrainConfig
 
@@ -97,6 +98,11 @@ class TrainConfig:
     # the joint loss (they decide the grasp, and are a twentieth of the data); 0 = off (the paper).
     closing_weight: float = 0.0
     closing_window: tuple[int, int] = (8, 2)
+    # Object-keypoint loss: the squared distance of the keypoint encoder's first keypoint to
+    # the red pixels' centroid in each training frame (a label from the pixels alone, frames
+    # without the object left out), weighted by this in the training loss. It makes one
+    # keypoint find the object whatever the initialisation; 0 = off (the paper).
+    object_keypoint_weight: float = 0.0
     val_dataset: str = "test"  # validation set: data/datasets/<val_dataset>.npz
     num_workers: int = 0  # DataLoader workers; pinned because results differ between settings
     # torch CPU threads. Pinned: results differ in the last bits between thread counts,
@@ -134,6 +140,7 @@ class TrainConfig:
             "image_loss_weight": self.image_loss_weight,
             "key_step_weight": self.key_step_weight,
             "closing_weight": self.closing_weight,
+            "object_keypoint_weight": self.object_keypoint_weight,
             "num_workers": self.num_workers,
             "num_threads": self.num_threads,
         }
@@ -187,6 +194,19 @@ def trainer_config_from_mapping(data: Any) -> TrainerConfig:
     return cfg
 
 
+def object_keypoint_loss(features: torch.Tensor, images: torch.Tensor) -> torch.Tensor:
+    """Mean squared distance of the first keypoint (features[:, :2]) to the red centroid.
+
+    ``features`` [U, 2K] are a keypoint encoder's (x1, y1, x2, y2, ...) of the clean frames
+    ``images`` [U, C, H, W]; each frame weighs its ``seen`` (0 without the object in view).
+    Zero when no frame shows the object.
+    """
+    label = red_centroid(images)  # [U, 3] (x, y, seen)
+    seen = label[:, 2]
+    distance = (features[:, :2] - label[:, :2]).square().sum(dim=1)
+    return (seen * distance).sum() / seen.sum().clamp(min=1.0)
+
+
 # --------------------------------------------------------------------------- module
 
 
@@ -233,7 +253,8 @@ class MotionLightningModule(pl.LightningModule):
         encoder_in = images
         if train and cfg.image_noise_std > 0:
             encoder_in = images + self._image_noise(images)
-        features = self.model.encode(encoder_in)[batch["frame_index"]]  # [U, E] -> [B, T, E], each frame once
+        frame_features = self.model.encode(encoder_in)  # [U, E], each frame once
+        features = frame_features[batch["frame_index"]]  # [B, T, E]
         joints = self._joint_inputs(batch)  # [B, T, J]
         if train and cfg.joint_noise_std > 0:
             joints = joints + cfg.joint_noise_std * torch.randn_like(joints)
@@ -249,6 +270,9 @@ class MotionLightningModule(pl.LightningModule):
             step_weight = closing if step_weight is None else step_weight * closing
         joint_loss = masked_mse(out.joints, target, mask, step_weight)
         result = {"joint_loss": joint_loss, "loss": cfg.joint_loss_weight * joint_loss}
+        if train and cfg.object_keypoint_weight > 0:
+            result["object_loss"] = object_keypoint_loss(frame_features, images)
+            result["loss"] = result["loss"] + cfg.object_keypoint_weight * result["object_loss"]
         if out.images is not None:
             scale = self.model_cfg.image_scale
             small = F.avg_pool2d(images, scale) if scale > 1 else images  # [U, C, H/s, W/s]
@@ -280,8 +304,9 @@ class MotionLightningModule(pl.LightningModule):
             self._diverged(f"the training loss is {loss.item()}")
         size = batch["mask"].shape[0]
         self.log("train_loss", loss, on_step=False, on_epoch=True, batch_size=size, sync_dist=True)
-        if "image_loss" in losses:
-            self.log("train_image_loss", losses["image_loss"], on_step=False, on_epoch=True, batch_size=size, sync_dist=True)
+        for name in ("image_loss", "object_loss"):
+            if name in losses:
+                self.log(f"train_{name}", losses[name], on_step=False, on_epoch=True, batch_size=size, sync_dist=True)
         return loss
 
     def on_before_optimizer_step(self, optimizer) -> None:

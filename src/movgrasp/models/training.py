@@ -99,6 +99,9 @@ def train_model(
     if train_cfg.pretrain.steps > 0 and not any(p.requires_grad for p in module.model.encoder.parameters()):
         raise ConfigError(f"train.pretrain.steps: {train_cfg.pretrain.steps}, but the {model_cfg.encoder.kind} encoder "
                           f"has no weights to pre-train (set 0)")
+    if train_cfg.object_keypoint_weight > 0 and model_cfg.encoder.kind != "keypoint":
+        raise ConfigError(f"train.object_keypoint_weight: {train_cfg.object_keypoint_weight}, but the "
+                          f"{model_cfg.encoder.kind} encoder has no keypoints (needs encoder.kind keypoint, or set 0)")
     if train_cfg.pretrain.steps > 0 and ckpt_path is None:  # a resumed run has its encoder in last.ckpt
         pretrain_metrics = pretrain_encoder(
             module.model.encoder, model_cfg.encoder, train_ds.frames, train_cfg.pretrain, seed,
