@@ -16,6 +16,10 @@ taught / untaught and fixed / step / random; the worst (condition, taught/untaug
 failure labels; and the validation successes of the checkpoint the ``validate`` stage chose.
 Writes ``<out>/seeds.csv`` (one row per run), ``<out>/seeds.md`` (the runs and, per label, the
 mean ± sd over seeds) and ``<out>/seeds.png`` (each seed's successes per label).
+
+``--recorded LABEL=CSV`` adds the rows labelled LABEL of an earlier ``seeds.csv`` (or of
+``reports/ablations_runs.csv``, which gathers them), so new runs stand beside recorded ones
+whose folders are gone; recorded rows come first, in the order given.
 """
 
 from __future__ import annotations
@@ -75,6 +79,23 @@ def collect(folders: Sequence[tuple[str, Path]], trials: int, runs: str = "*") -
     return pd.DataFrame(rows)
 
 
+def recorded(items: Sequence[str]) -> pd.DataFrame:
+    """The rows of each ``LABEL=CSV`` argument's file whose label is LABEL; SystemExit naming it otherwise."""
+    frames = []
+    for item in items:
+        label, sep, path = item.partition("=")
+        if not sep or not label or not path:
+            raise SystemExit(f"--recorded {item!r}: expected LABEL=CSV")
+        try:
+            rows = pd.read_csv(path)
+        except (OSError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+            raise SystemExit(f"--recorded {item!r}: cannot read {path}: {exc}") from None
+        if "label" not in rows or not (rows.label == label).any():
+            raise SystemExit(f"--recorded {item!r}: {path} has no row labelled {label!r}")
+        frames.append(rows[rows.label == label])
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
 def summary(df: pd.DataFrame) -> pd.DataFrame:
     """Per label: runs, the mean ± sd, min and max of the successes, and the pooled counts."""
     g = df.groupby("label", sort=False)
@@ -129,19 +150,30 @@ def draw(df: pd.DataFrame, path: Path) -> None:
 
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--folder", action="append", default=[], metavar="LABEL=FOLDER", required=True,
+    ap.add_argument("--folder", action="append", default=[], metavar="LABEL=FOLDER",
                     help="a label and a folder with models/ and results/ (repeatable; a label may repeat)")
+    ap.add_argument("--recorded", action="append", default=[], metavar="LABEL=CSV",
+                    help="the rows labelled LABEL of an earlier seeds.csv or reports/ablations_runs.csv (repeatable)")
     ap.add_argument("--trials", type=int, default=10, help="the first trials per cell (0: all), alike for every run")
     ap.add_argument("--runs", default="*", help="only runs whose name matches this glob (e.g. 'proposed-lstm-*')")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
+    if not args.folder and not args.recorded:
+        ap.error("give at least one --folder or --recorded")
     try:
         folders = labelled_folders(args.folder, ("results",))
     except ValueError as exc:
         raise SystemExit(str(exc)) from None
-    df = collect(folders, args.trials, args.runs)
-    if df.empty:
+    new = collect(folders, args.trials, args.runs)
+    if folders and new.empty:
         raise SystemExit(f"no run in {', '.join(str(f) for _, f in folders)} has Table I trials")
+    old = recorded(args.recorded)
+    if len(old) and len(new):
+        if set(old.trials) != set(new.trials):
+            raise SystemExit(f"--recorded rows count {sorted(set(old.trials))} Table I trials per run, the folders' runs "
+                             f"{sorted(set(new.trials))}: compare runs over the same trials (--trials)")
+        old = old[[c for c in new.columns if c in old.columns]]
+    df = pd.concat([old, new], ignore_index=True) if len(old) else new
     summ = summary(df)
     args.out.mkdir(parents=True, exist_ok=True)
     df.to_csv(args.out / "seeds.csv", index=False, float_format="%.6g")

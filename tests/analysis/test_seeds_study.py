@@ -68,3 +68,25 @@ def test_bad_folders_are_one_line_errors(tmp_path):
     with pytest.raises(SystemExit, match="has Table I trials"):
         study.main(["--folder", f"x={tmp_path}", "--out", str(tmp_path / "out")])
     assert not (tmp_path / "out").exists()
+
+
+def test_recorded_rows_stand_beside_new_runs(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    _run(a, "proposed-lstm-s0", 0, {("fixed-50", "A"): 3, ("step-50-100", "B"): 1})
+    _run(b, "proposed-lstm-s0", 0, {("fixed-50", "A"): 2, ("step-50-100", "B"): 2})
+    study.main(["--folder", f"old={a}", "--trials", "3", "--out", str(tmp_path / "first")])
+    archive = pd.read_csv(tmp_path / "first" / "seeds.csv")
+    archive.insert(0, "study", "earlier")  # as reports/ablations_runs.csv gathers them
+    archive.to_csv(tmp_path / "runs.csv", index=False)
+    out = tmp_path / "out"
+    study.main(["--recorded", f"old={tmp_path / 'runs.csv'}", "--folder", f"new={b}", "--trials", "3", "--out", str(out)])
+    rows = pd.read_csv(out / "seeds.csv")
+    assert list(rows.label) == ["old", "new"] and list(rows.successes) == [4, 4] and "study" not in rows
+    assert list(rows.step) == [1, 2]
+    assert "| old | 1 | 4 ± – [4–4] of 6 |" in (out / "seeds.md").read_text()
+    with pytest.raises(SystemExit, match="no row labelled 'gone'"):
+        study.main(["--recorded", f"gone={tmp_path / 'runs.csv'}", "--out", str(tmp_path / "x")])
+    with pytest.raises(SystemExit, match="compare runs over the same trials"):
+        study.main(["--recorded", f"old={tmp_path / 'runs.csv'}", "--folder", f"new={b}", "--trials", "2",
+                    "--out", str(tmp_path / "y")])
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
