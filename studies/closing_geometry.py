@@ -20,6 +20,18 @@ condition: successes, and the median offsets of successes and failures) and
 ``<out>/closing.png`` (offsets at closing per condition; under speed changes, the offset
 against the time since the change beside the no-adaptation line).
 
+A source ``gripper-oracle:<checkpoint>`` splits the blame between the arm and the gripper: the
+checkpoint's policy moves the arm, and an oracle that reads the simulator's state closes the
+gripper, once and for good, at the first step at which the object lies between the open fingers and
+its along-belt offset from the fingertips, extrapolated one control step ahead, is within
+``ORACLE_ALONG_M`` or changes sign (the object will pass the fingers' centre within the step).
+Until then the gripper is held open. The policy is fed the gripper it then measures, so its own
+state goes on from the oracle's closing. What this policy grasps is what the learned arm path
+allows a perfectly timed gripper; the rest of the gap is the arm's::
+
+    python studies/closing_geometry.py --params params.yaml --policy s0=<ckpt> --policy s0-oracle=gripper-oracle:<ckpt> \
+        --conditions fixed-50 fixed-68 fixed-75 fixed-88 fixed-100 step-50-100 step-100-50 random --trials 10 --out oracle
+
 ``--dataset <repro>/data/datasets/proposed.npz`` adds the same question without the twin: on
 each training sequence, how far (at the tool point, forward kinematics) the policy's command
 is from the sequence's own command, over the sequence and over the steps just before the
@@ -144,7 +156,7 @@ def run_policy(name: str, source: str, params: Mapping[str, Any], conditions: Se
     jobs = [TrialJob(t.trial_seed, sim_reset_options(t, world=world, events=cfg.events), t.episode_steps, {"task": t.task})
             for t in specs]
     batches = make_batches(jobs, cfg.vector.batch_size)
-    factory = IdealPolicy if source == "ideal" else functools.partial(load_policy, source)
+    factory = functools.partial(make_policy, source)
     out: dict[int, list[dict[str, Any]]] = {}
     summary = functools.partial(summarise, arm=arm, labels=cfg.labels, speed_per_rpm=float(world.belt_speed(1.0)))
     vector = VectorConfig(workers=workers, batch_size=cfg.vector.batch_size)
@@ -158,6 +170,62 @@ def run_policy(name: str, source: str, params: Mapping[str, Any], conditions: Se
             rows.append({"policy": name, "condition": t.condition, "lane": t.lane, "trial": t.trial,
                          "trial_seed": t.trial_seed, **geometry})
     return pd.DataFrame(rows, columns=list(COLUMNS))
+
+
+#: The gripper oracle closes once the object's along-belt offset from the fingertips, one control
+#: step ahead, is within this [m] (the ideal controller's centring tolerance).
+ORACLE_ALONG_M = 0.006
+#: The prefix of a ``--policy`` source whose gripper the oracle drives.
+ORACLE_PREFIX = "gripper-oracle:"
+
+
+class GripperOracle:
+    """A trained policy's arm with a gripper closed by the simulator's state (a diagnostic, sim only).
+
+    Each row closes, and stays closed, at the first step at which ``object_between_fingers`` holds
+    and the object's offset from the fingertips along the belt (world x, the belt's direction of
+    travel), extrapolated by its change since the previous step, is within :data:`ORACLE_ALONG_M`
+    or crosses zero; before that the gripper command is held open. The open and closed values are
+    the ideal controller's (``movgrasp.teleop.ideal.IdealConfig``), which grasps every Table I trial.
+    """
+
+    def __init__(self, path: str) -> None:
+        from movgrasp.teleop.ideal import IdealConfig
+
+        self.policy = load_policy(path)
+        ideal = IdealConfig()
+        self.open_value, self.closed_value = ideal.gripper_open, ideal.gripper_close
+        self.infos: list[Mapping[str, Any]] = []
+        self.reset(1)
+
+    def reset(self, batch_size: int = 1) -> None:
+        self.policy.reset(batch_size)
+        self.closed = np.zeros(batch_size, dtype=bool)
+        self.previous = np.full(batch_size, np.nan)
+
+    def observe_info(self, infos: Sequence[Mapping[str, Any]]) -> None:
+        self.infos = list(infos)
+
+    def step(self, image: Any, joints: np.ndarray) -> np.ndarray:
+        commands = np.array(self.policy.step(image, joints), dtype=np.float32)
+        rows = commands.reshape(len(self.closed), -1)
+        for i, info in enumerate(self.infos):
+            along = float(info["object_pos"][0] - info["ee_pos"][0])
+            ahead = along + (along - self.previous[i]) if np.isfinite(self.previous[i]) else along
+            self.previous[i] = along
+            if not self.closed[i] and bool(info["object_between_fingers"]):
+                self.closed[i] = abs(ahead) <= ORACLE_ALONG_M or np.sign(ahead) != np.sign(along)
+            rows[i, 4] = self.closed_value if self.closed[i] else self.open_value
+        return rows.reshape(commands.shape)
+
+
+def make_policy(source: str) -> Any:
+    """The policy of a ``--policy`` source: ``ideal``, ``gripper-oracle:<checkpoint>`` or a checkpoint."""
+    if source == "ideal":
+        return IdealPolicy()
+    if source.startswith(ORACLE_PREFIX):
+        return GripperOracle(source[len(ORACLE_PREFIX):])
+    return load_policy(source)
 
 
 def _median(values: pd.Series) -> str:
@@ -485,7 +553,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--params", type=Path, default=Path("params.yaml"), help="the composed config (world, eval)")
     ap.add_argument("--policy", action="append", default=[], metavar="NAME=CHECKPOINT",
-                    help="a label and a checkpoint file, or NAME=ideal for the ground-truth controller (repeatable)")
+                    help="a label and a checkpoint file, NAME=gripper-oracle:CHECKPOINT (its arm, the oracle's gripper) "
+                         "or NAME=ideal for the ground-truth controller (repeatable)")
     ap.add_argument("--conditions", nargs="+", default=["fixed-50", "fixed-100", "step-50-100", "step-100-50"])
     ap.add_argument("--lanes", nargs="+", default=["A", "B", "C", "D", "E"])
     ap.add_argument("--trials", type=int, default=10, help="trials per (condition, lane): Table I's first ones")
@@ -520,8 +589,9 @@ def _run(args: argparse.Namespace) -> None:
         name, sep, source = item.partition("=")
         if not sep or not name or not source:
             raise SystemExit(f"--policy {item!r}: expected NAME=CHECKPOINT or NAME=ideal")
-        if source != "ideal" and not Path(source).is_file():
-            raise SystemExit(f"--policy {item!r}: {source} is not a file")
+        path = source[len(ORACLE_PREFIX):] if source.startswith(ORACLE_PREFIX) else source
+        if source != "ideal" and not Path(path).is_file():
+            raise SystemExit(f"--policy {item!r}: {path} is not a file")
         policies.append((name, source))
     if not policies and not args.fit_epochs:
         raise SystemExit("give at least one --policy NAME=CHECKPOINT, or --fit-epochs RUN ... with --dataset")
@@ -534,7 +604,7 @@ def _run(args: argparse.Namespace) -> None:
         raise SystemExit(f"--dataset {args.dataset}: not a file")
     if args.slow is not None and not args.slow.is_dir():
         raise SystemExit(f"--slow {args.slow}: not a folder")
-    trained = [(name, source) for name, source in policies if source != "ideal"]
+    trained = [(name, source) for name, source in policies if source != "ideal" and not source.startswith(ORACLE_PREFIX)]
     args.out.mkdir(parents=True, exist_ok=True)
 
     # Without the twin: the fit of the training sequences, per policy and per saved epoch; the keypoints.
