@@ -173,8 +173,8 @@ def run_policy(name: str, source: str, params: Mapping[str, Any], conditions: Se
 
 
 #: The gripper oracle closes once the object's along-belt offset from the fingertips, one control
-#: step ahead, is within this [m] (the ideal controller's centring tolerance).
-ORACLE_ALONG_M = 0.006
+#: step ahead, is within this [m] (within the labels' 15 mm alignment tolerance).
+ORACLE_ALONG_M = 0.010
 #: The prefix of a ``--policy`` source whose gripper the oracle drives.
 ORACLE_PREFIX = "gripper-oracle:"
 
