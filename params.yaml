@@ -214,7 +214,6 @@ augment:
   length: 140
   crop_delayed_tail: true
   joint_timing: kept_step
-  command_timing: kept_step
   fps: 10.0
   input_dir: data/raw
   output_dir: data/datasets

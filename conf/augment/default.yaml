@@ -18,7 +18,6 @@ test:                # offline evaluation data at untaught ratios and delays
 length: 140          # steps per sequence (end padded by repeating the last step); null = source length
 crop_delayed_tail: true  # a delay shifts the demo inside the `length` window: drop the steps it pushes past the end
 joint_timing: kept_step  # measured joints of each kept step (the paper) | after_previous_command: one source step after the previous kept step, as an arm running the sped-up sequence reads them
-command_timing: kept_step  # command of each kept step (the paper) | before_next_kept: of the source step just before the next kept one, which brings the slow arm to the next kept frame
 fps: 10.0            # control rate of the logs and of the output time grid [Hz]
 input_dir: ${paths.raw}        # raw logs: <input_dir>/<source>/*.npz (teach stage)
 output_dir: ${paths.datasets}  # <name>.npz per dataset + summary.json

@@ -49,14 +49,6 @@ The rules, for a source of ``T`` steps recorded at ``fps`` (10 Hz):
   from one source step after the previous kept step instead, as the arm would read them; at
   ratio 1 that is the kept step itself, so the data do not change there. Images and commands
   stay at the kept steps.
-* **command timing** (:func:`command_steps`; this project's option, ``augment.command_timing``,
-  off in the paper config): down-sampling keeps the command of each kept step, which the slow
-  demonstrator sent to reach the *next source step*; run at ratio 2, the arm reaches it one
-  control period later, when the belt has carried the object two source steps on. The hand then
-  trails the demonstrated hand-object relation by one source step (about 10 mm at 100 rpm).
-  ``before_next_kept`` takes each step's command from the source step just before the next kept
-  step, the one that brings the slow arm to the next kept frame's posture; at ratio 1 (and over a
-  delay's copies of the first step) that is the kept step itself. Images and joints stay.
 
 All functions are pure numpy and raise :class:`movgrasp.errors.ConfigError` whose
 message names the config key (``key=`` argument) and what is allowed.
@@ -164,31 +156,6 @@ def joint_steps(steps: np.ndarray, timing: str = "kept_step", mask: np.ndarray |
     if mask is not None and not np.all(mask):
         real = np.nonzero(mask)[0]
         out[real[-1] + 1:] = out[real[-1]]
-    return out
-
-
-#: ``augment.command_timing`` values: the command of the kept step (the paper), or that of the source
-#: step just before the next kept step (the command that brings the slow arm to the next kept frame).
-COMMAND_TIMINGS = ("kept_step", "before_next_kept")
-
-
-def command_steps(steps: np.ndarray, timing: str = "kept_step", mask: np.ndarray | None = None,
-                  key: str = "augment.command_timing") -> np.ndarray:
-    """The source steps whose commands go with output steps ``steps`` (int64 [length]).
-
-    ``kept_step``: ``steps`` themselves. ``before_next_kept``: ``max(steps[t+1] - 1, steps[t])``
-    up to the last real step, which keeps its own; the end padding (``mask`` False) repeats the
-    last real step's, as the dataset's other keys do.
-    """
-    if timing not in COMMAND_TIMINGS:
-        raise ConfigError(f"{key}: {timing!r} (allowed: {', '.join(COMMAND_TIMINGS)})")
-    steps = np.asarray(steps, dtype=np.int64)
-    if timing == "kept_step" or len(steps) < 2:
-        return steps
-    last = int(np.nonzero(mask)[0][-1]) if mask is not None and np.any(mask) else len(steps) - 1
-    out = steps.copy()
-    out[:last] = np.maximum(steps[1:last + 1] - 1, steps[:last])
-    out[last + 1:] = out[last]
     return out
 
 
@@ -416,7 +383,6 @@ class AugmentConfig:
     length: int | None = 140  # steps per sequence; null = longest source
     crop_delayed_tail: bool = True  # a delay shifts inside the window: drop steps it pushes past `length`
     joint_timing: str = "kept_step"  # kept_step (the paper) | after_previous_command (JOINT_TIMINGS)
-    command_timing: str = "kept_step"  # kept_step (the paper) | before_next_kept (COMMAND_TIMINGS)
     fps: float = 10.0  # control rate of the sources and of the output time grid [Hz]
     input_dir: str = "data/raw"  # raw logs, one folder per teach set
     output_dir: str = "data/datasets"  # <name>.npz per dataset + summary.json

@@ -19,7 +19,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from movgrasp.data.augmentation import (
-    MIN_STEPS, AugmentConfig, DatasetSpec, augmentation_grid, check_changes, check_spec, command_steps, grasp_step, joint_steps,
+    MIN_STEPS, AugmentConfig, DatasetSpec, augmentation_grid, check_changes, check_spec, grasp_step, joint_steps,
 )
 from movgrasp.data.dataset import FORMAT_VERSION, SequenceDataset, _is_int, save_dataset
 from movgrasp.data.episode import JOINT_DIM, Episode, list_episodes, read_episode
@@ -143,7 +143,6 @@ def build_dataset(
     crop_delayed_tail: bool = True,
     fps: float = 10.0,
     joint_timing: str = "kept_step",
-    command_timing: str = "kept_step",
 ) -> SequenceDataset:
     """Augment ``sources`` over ``spec``'s grid (paper III-A) into a :class:`SequenceDataset`.
 
@@ -167,7 +166,6 @@ def build_dataset(
     source = np.array([e.source for e in grid], dtype=np.int32)
     frame_index = (offsets[source][:, None] + np.stack([e.steps for e in grid])).astype(np.int32)
     joint_index = offsets[source][:, None] + np.stack([joint_steps(e.steps, joint_timing, e.mask) for e in grid])
-    command_index = offsets[source][:, None] + np.stack([command_steps(e.steps, command_timing, e.mask) for e in grid])
     meta = {
         "format": FORMAT_VERSION,
         "name": name,
@@ -188,8 +186,6 @@ def build_dataset(
     }
     if joint_timing != "kept_step":  # this project's option; absent from the paper's datasets (their bytes stay as they were)
         meta["config"]["joint_timing"] = joint_timing
-    if command_timing != "kept_step":  # likewise
-        meta["config"]["command_timing"] = command_timing
     if spec.speed_changes:  # this project's extension; absent from the paper's datasets (their bytes stay as they were)
         meta["config"]["speed_changes"] = [[float(a), float(b)] for a, b in spec.speed_changes]
         meta["config"]["change_leads_s"] = [float(x) for x in spec.change_leads_s]
@@ -200,7 +196,7 @@ def build_dataset(
         frames=sources.frames,
         frame_index=frame_index,
         joints=sources.joints[joint_index],
-        commands=sources.commands[command_index],
+        commands=sources.commands[frame_index],
         mask=np.stack([e.mask for e in grid]),
         source=source,
         speed_ratio=np.array([e.speed_ratio for e in grid], dtype=np.float32),
@@ -214,7 +210,6 @@ def check_config(config: AugmentConfig) -> None:
     if isinstance(config.fps, bool) or not isinstance(config.fps, (int, float)) or not config.fps > 0:
         raise ConfigError(f"augment.fps: must be a positive number [Hz], got {config.fps!r}")
     joint_steps(np.zeros(1, np.int64), config.joint_timing)  # a bad value names augment.joint_timing
-    command_steps(np.zeros(1, np.int64), config.command_timing)  # ... and augment.command_timing
     if config.length is not None and (not _is_int(config.length) or config.length < MIN_STEPS):
         raise ConfigError(f"augment.length: must be an integer >= {MIN_STEPS} or null, got {config.length!r}")
     if not _is_int(config.figure_joint) or not 0 <= config.figure_joint < JOINT_DIM:
@@ -237,7 +232,7 @@ def build_datasets(config: AugmentConfig) -> dict[str, SequenceDataset]:
         if spec.source not in cache:
             cache[spec.source] = load_sources(Path(config.input_dir) / spec.source, key=f"augment.{name}")
         out[name] = build_dataset(name, spec, cache[spec.source], config.length, config.crop_delayed_tail, config.fps,
-                                  config.joint_timing, config.command_timing)
+                                  config.joint_timing)
     return out
 
 
