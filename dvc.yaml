@@ -22,7 +22,7 @@ stages:
       - src/movgrasp/world/__init__.py
       - src/movgrasp/world/config.py
       - src/movgrasp/world/env.py
-      - src/movgrasp/world/kinematics.py
+      - src/movgrasp/robot/kinematics.py
       - src/movgrasp/world/objects.py
       - src/movgrasp/world/profiles.py
       - src/movgrasp/world/assets
@@ -91,7 +91,7 @@ stages:
       - src/movgrasp/world/__init__.py
       - src/movgrasp/world/config.py
       - src/movgrasp/world/env.py
-      - src/movgrasp/world/kinematics.py
+      - src/movgrasp/robot/kinematics.py
       - src/movgrasp/world/objects.py
       - src/movgrasp/world/profiles.py
       - src/movgrasp/world/assets
@@ -119,6 +119,8 @@ stages:
         - src/movgrasp/io.py
         - src/movgrasp/vocabulary.py
         - src/movgrasp/models
+        - src/movgrasp/robot/__init__.py
+        - src/movgrasp/robot/kinematics.py
         - src/movgrasp/data
         - src/movgrasp/analysis/__init__.py
         - src/movgrasp/analysis/attention.py
@@ -166,7 +168,7 @@ stages:
         - src/movgrasp/world/__init__.py
         - src/movgrasp/world/config.py
         - src/movgrasp/world/env.py
-        - src/movgrasp/world/kinematics.py
+        - src/movgrasp/robot/kinematics.py
         - src/movgrasp/world/objects.py
         - src/movgrasp/world/profiles.py
         - src/movgrasp/world/assets
@@ -224,7 +226,7 @@ stages:
         - src/movgrasp/world/__init__.py
         - src/movgrasp/world/config.py
         - src/movgrasp/world/env.py
-        - src/movgrasp/world/kinematics.py
+        - src/movgrasp/robot/kinematics.py
         - src/movgrasp/world/objects.py
         - src/movgrasp/world/profiles.py
         - src/movgrasp/world/assets
@@ -277,7 +279,7 @@ stages:
       - src/movgrasp/world/__init__.py
       - src/movgrasp/world/config.py
       - src/movgrasp/world/env.py
-      - src/movgrasp/world/kinematics.py
+      - src/movgrasp/robot/kinematics.py
       - src/movgrasp/world/objects.py
       - src/movgrasp/world/profiles.py
       - src/movgrasp/world/assets
@@ -326,6 +328,8 @@ stages:
       - src/movgrasp/analysis/tables.py
       - src/movgrasp/analysis/trials.py
       - src/movgrasp/models
+      - src/movgrasp/robot/__init__.py
+      - src/movgrasp/robot/kinematics.py
       - src/movgrasp/data
       - src/movgrasp/analysis/choices.py
       - results

@@ -253,6 +253,7 @@ models:
       close_above: 0.7
       open_below: 0.3
     feature_velocity: 0.0
+    action_space: joint
   gru:
     kind: gru
     encoder:
@@ -286,6 +287,7 @@ models:
       close_above: 0.7
       open_below: 0.3
     feature_velocity: 0.0
+    action_space: joint
   ffn:
     kind: ffn
     encoder:
@@ -319,6 +321,7 @@ models:
       close_above: 0.7
       open_below: 0.3
     feature_velocity: 0.0
+    action_space: joint
   tdnn:
     kind: tdnn
     encoder:
@@ -352,6 +355,7 @@ models:
       close_above: 0.7
       open_below: 0.3
     feature_velocity: 0.0
+    action_space: joint
 train:
   max_epochs: 1000
   lr: 0.001

@@ -74,7 +74,7 @@ from movgrasp.rollout.policy_sources import IdealPolicy, load_policy
 from movgrasp.rollout.summaries import ArmFacts
 from movgrasp.rollout.vector import TrialJob, VectorConfig, make_batches, run_batches
 from movgrasp.world import WorldConfig
-from movgrasp.world.kinematics import forward
+from movgrasp.robot.kinematics import forward
 
 COLUMNS = (
     "policy", "condition", "lane", "trial", "trial_seed", "success", "failure", "close_step", "close_time_s",

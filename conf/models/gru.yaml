@@ -24,3 +24,4 @@ gripper:                # how the run-time policy sends the predicted gripper co
   close_above: 0.7      # hysteresis: close past this fraction of the open -> closed range (EIPL robosuite)
   open_below: 0.3       # hysteresis: open again below this fraction
 feature_velocity: 0.0   # lstm/gru: also feed g * (f_t - f_{t-1}), the image velocity (0 = off: the paper)
+action_space: joint     # joint (the paper: j1..j4 in rad) | tool: the tool point (x, y, z, pitch) in and out, joints by inverse kinematics

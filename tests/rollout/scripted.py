@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from movgrasp.rollout.policy_sources import IdealPolicy
-from movgrasp.world.kinematics import inverse_down
+from movgrasp.robot.kinematics import inverse_down
 
 OPEN, CLOSED = 0.0175, -0.010
 

@@ -129,7 +129,7 @@ def _dataset(steps: int = 12, close_at: int = 7):
 
 
 def test_the_offline_fit_is_zero_for_the_sequence_itself_and_grows_with_an_offset():
-    from movgrasp.world.kinematics import forward
+    from movgrasp.robot.kinematics import forward
 
     ds = _dataset()
     assert study.demo_close_step(ds.commands[0]) == 7

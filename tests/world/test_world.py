@@ -15,7 +15,7 @@ import pytest
 from movgrasp.errors import ConfigError
 from movgrasp.vocabulary import CONDITIONS
 from movgrasp.world import ENV_ID, OBJECTS, BeltProfile, ConveyorGraspEnv, WorldConfig, register_env
-from movgrasp.world.kinematics import forward, inverse_down
+from movgrasp.robot.kinematics import forward, inverse_down
 
 INFO_KEYS = {
     "is_success", "time", "belt_rpm", "object_pos", "object_vel", "ee_pos", "gripper_opening",

@@ -9,6 +9,7 @@ are :mod:`movgrasp.models.batches`.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytorch_lightning as pl
@@ -16,6 +17,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from movgrasp.data.dataset import SequenceDataset, load_dataset
 from movgrasp.errors import ConfigError, DataFormatError, UpstreamMissingError
+from movgrasp.models.action_space import tool_from_joints
 from movgrasp.models.batches import _GatherBatch
 from movgrasp.models.checkpoint import JointNormalizer
 from movgrasp.models.lightning_module import TrainConfig
@@ -26,7 +28,8 @@ from movgrasp.models.networks import ModelConfig
 
 
 def read_training_dataset(path: Path, model_cfg: ModelConfig, model_key: str) -> SequenceDataset:
-    """Load a dataset written by ``augment`` and check it fits the model's encoder."""
+    """Load a dataset written by ``augment``, check it fits the model's encoder, and put its joints and
+    commands into the model's ``action_space``."""
     if not path.is_file():
         raise UpstreamMissingError(str(path), "augment")
     ds = load_dataset(path)
@@ -40,7 +43,7 @@ def read_training_dataset(path: Path, model_cfg: ModelConfig, model_key: str) ->
         )
     if ds.joints.shape[-1] != model_cfg.joint_dim:
         raise ConfigError(f"{path}: key 'joints' has {ds.joints.shape[-1]} joints but {model_key}.joint_dim is {model_cfg.joint_dim}")
-    return ds
+    return in_action_space(ds, model_cfg.action_space)
 
 
 class _SequenceIds(Dataset):
@@ -79,6 +82,14 @@ class SequenceDataModule(pl.LightningDataModule):
         return self._loader(self.val_set, shuffle=False)
 
 
+def in_action_space(ds: SequenceDataset, space: str) -> SequenceDataset:
+    """``ds`` with its joints and commands in ``space`` (``models.<name>.action_space``); ``joint``: ``ds`` itself."""
+    if space == "joint":
+        return ds
+    return dataclasses.replace(ds, joints=tool_from_joints(ds.joints).astype(ds.joints.dtype),
+                               commands=tool_from_joints(ds.commands).astype(ds.commands.dtype))
+
+
 def fit_normalizer(ds: SequenceDataset, cfg: TrainConfig) -> JointNormalizer:
     """Per-joint bounds over the training set's real steps, joints and commands together.
 
@@ -91,4 +102,5 @@ def fit_normalizer(ds: SequenceDataset, cfg: TrainConfig) -> JointNormalizer:
 __all__ = [
     "SequenceDataModule",
     "fit_normalizer",
+    "in_action_space",
 ]

@@ -36,6 +36,7 @@ from torch import nn
 
 from movgrasp.configs import config_from_mapping
 from movgrasp.errors import ConfigError
+from movgrasp.models.action_space import ACTION_SPACES
 from movgrasp.models.encoders import EncoderConfig, build_encoder
 from movgrasp.vocabulary import IMAGE_SHAPE
 
@@ -88,12 +89,17 @@ class ModelConfig:
     image_scale: int = 4  # the predicted next frame is the real one average-pooled by this factor
     gripper: GripperConfig = field(default_factory=GripperConfig)  # how the run-time policy sends the gripper command
     feature_velocity: float = 0.0  # lstm/gru: also feed g * (f_t - f_{t-1}); 0 = the paper's f_t ⊕ a_t only
+    action_space: str = "joint"  # joint (the paper) | tool: the tool point's pose in and out (movgrasp.models.action_space)
 
     def validate(self, key: str = "model") -> None:
         """Raise :class:`ConfigError` naming ``key`` on a value outside its allowed range."""
         if self.kind not in MODEL_KINDS:
             raise ConfigError(f"{key}.kind: {self.kind!r} is not a model kind (allowed: {', '.join(MODEL_KINDS)})")
         self.encoder.validate(f"{key}.encoder")
+        if self.action_space not in ACTION_SPACES:
+            raise ConfigError(f"{key}.action_space: {self.action_space!r} (allowed: {', '.join(ACTION_SPACES)})")
+        if self.action_space == "tool" and self.joint_dim != 5:
+            raise ConfigError(f"{key}.action_space: tool needs joint_dim 5 (j1..j4 + gripper), got {self.joint_dim}")
         self.gripper.validate(f"{key}.gripper")
         for name in ("hidden_dim", "joint_dim", "image_height", "image_width", "image_channels", "image_scale"):
             if getattr(self, name) < 1:
@@ -118,7 +124,10 @@ class ModelConfig:
         return (self.image_height, self.image_width, self.image_channels)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        out = dataclasses.asdict(self)
+        if self.action_space == "joint":  # the paper's; absent, so the paper config's checkpoints keep their bytes
+            del out["action_space"]
+        return out
 
 
 # --------------------------------------------------------------------------- config parsing

@@ -36,6 +36,7 @@ import numpy as np
 import torch
 
 from movgrasp.errors import ConfigError, DataFormatError
+from movgrasp.models.action_space import joints_from_tool, tool_from_joints
 from movgrasp.models.checkpoint import PolicyCheckpoint, load_checkpoint
 from movgrasp.models.encoders import image_input
 
@@ -179,6 +180,9 @@ class Policy:
         Returns the next joint command, float32 [J] or [B, J], in real units.
         """
         image, joints, single = self._check(image, joints)
+        tool = self.checkpoint.model_config.action_space == "tool"
+        if tool:
+            joints = tool_from_joints(joints).astype(np.float32)
         sensor = self.checkpoint.normalizer.normalize(torch.from_numpy(joints).to(self.device))  # [B, J]
         if self._previous is not None:
             if self.joint_input == "previous_command":
@@ -189,6 +193,8 @@ class Policy:
         self._previous = prediction
         command = self.checkpoint.normalizer.denormalize(prediction).cpu().numpy().astype(np.float32)
         command = self._send_gripper(command)
+        if tool:
+            command = joints_from_tool(command).astype(np.float32)
         return command[0] if single else command
 
     def _run_model(self, image: np.ndarray, sensor: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from movgrasp.world.kinematics import inverse_down
+from movgrasp.robot.kinematics import inverse_down
 
 HOME = np.array([0.0, -1.05, 0.35, 0.70])
 

@@ -36,7 +36,7 @@ import numpy as np
 from movgrasp.configs import config_from_mapping
 from movgrasp.errors import ConfigError
 from movgrasp.teleop.ideal import HOME
-from movgrasp.world.kinematics import forward, inverse_down
+from movgrasp.robot.kinematics import forward, inverse_down
 
 
 @dataclass

@@ -1,6 +1,6 @@
 """Analytic kinematics of the OpenManipulator-X with the gripper pointing down.
 
-Dimensions are those of ``assets/open_manipulator_x.xml`` (ROBOTIS URDF); a test checks
+Dimensions are those of ``movgrasp/world/assets/open_manipulator_x.xml`` (ROBOTIS URDF); a test checks
 :func:`forward` against MuJoCo. World frame as in the scene: the joint-1 axis is the z
 axis, joint 1 = 0 faces +y. In the arm's vertical plane (r radial, z up) the shoulder
 (joint 2) sits at (0, 0.0765); a positive pitch joint tilts the next link down.
