@@ -189,10 +189,10 @@ class GripperOracle:
     the ideal controller's (``movgrasp.teleop.ideal.IdealConfig``), which grasps every Table I trial.
     """
 
-    def __init__(self, path: str) -> None:
+    def __init__(self, policy: Any) -> None:
         from movgrasp.teleop.ideal import IdealConfig
 
-        self.policy = load_policy(path)
+        self.policy = policy
         ideal = IdealConfig()
         self.open_value, self.closed_value = ideal.gripper_open, ideal.gripper_close
         self.infos: list[Mapping[str, Any]] = []
@@ -224,7 +224,7 @@ def make_policy(source: str) -> Any:
     if source == "ideal":
         return IdealPolicy()
     if source.startswith(ORACLE_PREFIX):
-        return GripperOracle(source[len(ORACLE_PREFIX):])
+        return GripperOracle(load_policy(source[len(ORACLE_PREFIX):]))
     return load_policy(source)
 
 

@@ -245,3 +245,38 @@ def test_a_hysteresis_policy_is_read_once_with_its_gripper_as_predicted(tiny_che
     assert first is not None and np.flatnonzero(np.isclose(sent[:, -1], closed))[0] == first
     assert study._first_past(np.array([0.0, 0.4, 0.5, 0.9]), 0.5) == 3
     assert study._first_past(np.zeros(4), 0.5) is None
+
+
+class _ConstantPolicy:
+    """Sends the same arm command and an open gripper at every step."""
+
+    def reset(self, batch_size: int = 1) -> None:
+        self.batch = batch_size
+
+    def step(self, image, joints):
+        out = np.zeros((self.batch, 5), np.float32)
+        out[:, 4] = 0.017
+        return out
+
+
+def _info(along_m: float, between: bool) -> dict:
+    return {"object_pos": np.array([along_m, 0.17, 0.02]), "ee_pos": np.array([0.0, 0.17, 0.02]),
+            "object_between_fingers": between}
+
+
+def test_the_gripper_oracle_closes_once_centred_between_the_fingers_and_stays_closed():
+    oracle = study.GripperOracle(_ConstantPolicy())
+    oracle.reset(2)
+    images, joints = np.zeros((2, 64, 128, 3), np.uint8), np.zeros((2, 5), np.float32)
+    # row 0 approaches the fingers' centre 8 mm per step; row 1 stays 30 mm off, between the fingers
+    sent = []
+    for along in (-0.040, -0.032, -0.024, -0.016, -0.008, 0.0, 0.008, 0.040):
+        oracle.observe_info([_info(along, between=abs(along) < 0.035), _info(0.030, between=True)])
+        sent.append(oracle.step(images, joints)[:, 4].copy())
+    sent = np.array(sent)
+    # row 0: at -16 mm the next step is predicted at -8 mm, within ORACLE_ALONG_M: closes there, and stays closed
+    assert study.ORACLE_ALONG_M == pytest.approx(0.010)
+    np.testing.assert_allclose(sent[:3, 0], 0.017, atol=1e-7)
+    np.testing.assert_allclose(sent[3:, 0], -0.010, atol=1e-7)
+    np.testing.assert_allclose(sent[:, 1], 0.017, atol=1e-7)  # never centred: held open
+    assert isinstance(study.make_policy("ideal"), study.IdealPolicy)
