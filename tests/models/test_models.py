@@ -120,7 +120,7 @@ def test_unknown_model_kind_and_keys():
 @pytest.mark.parametrize("kind", MODEL_KINDS)
 def test_model_yaml_mirrors_dataclass(kind):
     data = yaml.safe_load((CONF / "models" / f"{kind}.yaml").read_text())
-    assert data == dataclasses.replace(ModelConfig(), kind=kind).to_dict()
+    assert data == dataclasses.asdict(dataclasses.replace(ModelConfig(), kind=kind))  # every field (to_dict drops the paper's action_space)
 
 
 @pytest.mark.parametrize("name,cls", [("train/default", TrainConfig), ("trainer/cpu", TrainerConfig)])
