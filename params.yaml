@@ -254,6 +254,7 @@ models:
       open_below: 0.3
     feature_velocity: 0.0
     action_space: joint
+    memory_steps: 0
   gru:
     kind: gru
     encoder:
@@ -288,6 +289,7 @@ models:
       open_below: 0.3
     feature_velocity: 0.0
     action_space: joint
+    memory_steps: 0
   ffn:
     kind: ffn
     encoder:
@@ -322,6 +324,7 @@ models:
       open_below: 0.3
     feature_velocity: 0.0
     action_space: joint
+    memory_steps: 0
   tdnn:
     kind: tdnn
     encoder:
@@ -356,6 +359,7 @@ models:
       open_below: 0.3
     feature_velocity: 0.0
     action_space: joint
+    memory_steps: 0
 train:
   max_epochs: 1000
   lr: 0.001

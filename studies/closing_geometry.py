@@ -18,7 +18,10 @@ have had: the extra belt travel, (v_after - v_before) x that time. The ideal con
 writes ``<out>/closing.csv`` (one row per trial), ``<out>/closing.md`` (per policy and
 condition: successes, and the median offsets of successes and failures) and
 ``<out>/closing.png`` (offsets at closing per condition; under speed changes, the offset
-against the time since the change beside the no-adaptation line).
+against the time since the change beside the no-adaptation line). Each row also gives how the
+trial ends (the object's height, whether it lies between the fingers, how many trailing steps
+the arm stood still), and the summary counts the failures that *stalled*: a grasp made, then
+neither lifted to the success height nor let go, the arm standing still for the last 3 s or more.
 
 A source ``gripper-oracle:<checkpoint>`` splits the blame between the arm and the gripper: the
 checkpoint's policy moves the arm, and an oracle that reads the simulator's state closes the
@@ -79,8 +82,14 @@ from movgrasp.robot.kinematics import forward
 COLUMNS = (
     "policy", "condition", "lane", "trial", "trial_seed", "success", "failure", "close_step", "close_time_s",
     "along_mm", "across_mm", "vertical_mm", "gap_mm", "rpm_at_close", "change_time_s", "since_change_s",
-    "ignored_change_mm", "leave_step",
+    "ignored_change_mm", "leave_step", "end_height_mm", "end_between", "still_steps",
 )
+
+#: A command entry j1..j4 that changes less than this [rad] from one step to the next counts as still.
+STILL_RAD = 0.01
+#: A failed trial *stalled* when it ends with the object between the fingers and the arm still for
+#: at least this many steps (3 s): a grasp that was made, then neither lifted nor let go.
+STALL_STEPS = 30
 
 
 def closing_geometry(log: TrialLog, arm: ArmFacts, labels: LabelConfig, speed_per_rpm: float) -> dict[str, Any]:
@@ -106,6 +115,7 @@ def closing_geometry(log: TrialLog, arm: ArmFacts, labels: LabelConfig, speed_pe
     deviation = np.abs(log.joints[:, :4] - log.joints[0, :4]).max(axis=1) if n else np.zeros(0)
     left = np.flatnonzero(deviation > labels.leave_distance)
     row["leave_step"] = int(left[0]) if left.size else None
+    row.update(end_state(log))
     close = outcome.close_step
     row["close_step"] = close
     if close is None:
@@ -131,6 +141,24 @@ def closing_geometry(log: TrialLog, arm: ArmFacts, labels: LabelConfig, speed_pe
     else:
         row.update(since_change_s=None, ignored_change_mm=None)
     return row
+
+
+def end_state(log: TrialLog) -> dict[str, Any]:
+    """How a trial ends: the object's height above its resting height [mm], whether it lies between
+    the fingers, and for how many trailing steps every sent j1..j4 command stayed within
+    :data:`STILL_RAD` of the one before (the arm standing still)."""
+    info, n = log.info, log.steps
+    if n == 0:
+        return {"end_height_mm": None, "end_between": None, "still_steps": 0}
+    moving = np.abs(np.diff(np.asarray(log.commands[:, :4], dtype=np.float64), axis=0)).max(axis=1) >= STILL_RAD
+    still = int(np.argmax(moving[::-1])) if moving.any() else n - 1
+    return {"end_height_mm": 1000.0 * float(info["object_height"][-1]),
+            "end_between": bool(info["object_between_fingers"][-1]), "still_steps": still}
+
+
+def stalled(df: pd.DataFrame) -> pd.Series:
+    """Failed trials that ended holding the object between the fingers, the arm still for :data:`STALL_STEPS`."""
+    return (df.success == 0) & df.end_between.eq(True) & (df.still_steps >= STALL_STEPS)
 
 
 def summarise(logs: list[TrialLog], arm: ArmFacts, labels: LabelConfig, speed_per_rpm: float) -> list[dict[str, Any]]:
@@ -236,8 +264,8 @@ def _median(values: pd.Series) -> str:
 def summary_markdown(df: pd.DataFrame) -> str:
     """Per policy and condition: successes, and median offsets [mm] at closing of successes | failures."""
     lines = ["| policy | condition | grasped | closed | along, held \\| failed | across, held \\| failed | "
-             "vertical, held \\| failed | ignored-change travel, failed | failures |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---|"]
+             "vertical, held \\| failed | ignored-change travel, failed | stalled | failures |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     for (policy, condition), g in df.groupby(["policy", "condition"], sort=False):
         held, failed = g[g.success == 1], g[g.success == 0]
         labels = failed.failure.value_counts()
@@ -245,6 +273,7 @@ def summary_markdown(df: pd.DataFrame) -> str:
             f"| {policy} | {condition} | {len(held)}/{len(g)} | {int(g.close_step.notna().sum())} | "
             f"{_median(held.along_mm)} \\| {_median(failed.along_mm)} | {_median(held.across_mm)} \\| {_median(failed.across_mm)} | "
             f"{_median(held.vertical_mm)} \\| {_median(failed.vertical_mm)} | {_median(failed.ignored_change_mm)} | "
+            f"{int(stalled(g).sum())} | "
             + ", ".join(f"{k} {v}" for k, v in labels.items()) + " |"
         )
     return "\n".join(lines) + "\n"

@@ -25,3 +25,4 @@ gripper:                # how the run-time policy sends the predicted gripper co
   open_below: 0.3       # hysteresis: open again below this fraction
 feature_velocity: 0.0   # lstm/gru: also feed g * (f_t - f_{t-1}), the image velocity (0 = off: the paper)
 action_space: joint     # joint (the paper: j1..j4 in rad) | tool: the tool point (x, y, z, pitch) in and out, joints by inverse kinematics
+memory_steps: 0         # lstm/gru: the recurrent state starts afresh every this many steps, in training and at run time (robomimic's RNN horizon); 0 = never (the paper)

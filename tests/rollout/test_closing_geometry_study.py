@@ -280,3 +280,21 @@ def test_the_gripper_oracle_closes_once_centred_between_the_fingers_and_stays_cl
     np.testing.assert_allclose(sent[3:, 0], -0.010, atol=1e-7)
     np.testing.assert_allclose(sent[:, 1], 0.017, atol=1e-7)  # never centred: held open
     assert isinstance(study.make_policy("ideal"), study.IdealPolicy)
+
+
+def test_a_grasp_held_low_with_the_arm_standing_still_counts_as_stalled():
+    log = _log([50.0] * 60, 6, (0.0, 0.0, 0.0))
+    log.info["object_between_fingers"][:] = True
+    log.info["object_height"][:] = 0.012
+    log.commands[:20, 1] = np.linspace(0.0, 0.5, 20)   # the arm moves for 20 steps, then stands still
+    log.commands[20:, 1] = 0.5
+    row = study.closing_geometry(log, ARM, LabelConfig(), SPEED_PER_RPM)
+    assert row["end_height_mm"] == pytest.approx(12.0) and row["end_between"] is True
+    assert row["still_steps"] == 40
+    df = pd.DataFrame([{"policy": "a", "condition": "fixed-50", **row}], columns=list(study.COLUMNS))
+    assert study.stalled(df).tolist() == [True]
+    log.commands[50:, 1] = np.linspace(0.5, 1.0, 10)   # moving again near the end: not stalled
+    row = study.closing_geometry(log, ARM, LabelConfig(), SPEED_PER_RPM)
+    assert row["still_steps"] < study.STALL_STEPS
+    assert not study.stalled(pd.DataFrame([row])).any()
+    assert "| stalled |" in study.summary_markdown(df)

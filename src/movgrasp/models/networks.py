@@ -90,6 +90,9 @@ class ModelConfig:
     gripper: GripperConfig = field(default_factory=GripperConfig)  # how the run-time policy sends the gripper command
     feature_velocity: float = 0.0  # lstm/gru: also feed g * (f_t - f_{t-1}); 0 = the paper's f_t ⊕ a_t only
     action_space: str = "joint"  # joint (the paper) | tool: the tool point's pose in and out (movgrasp.models.action_space)
+    # lstm/gru: the recurrent state starts afresh every this many steps from the sequence's (episode's)
+    # start, in training and at run time (robomimic's RNN horizon); 0 = never (the paper)
+    memory_steps: int = 0
 
     def validate(self, key: str = "model") -> None:
         """Raise :class:`ConfigError` naming ``key`` on a value outside its allowed range."""
@@ -111,6 +114,11 @@ class ModelConfig:
                 f"{key}.feature_velocity: {self.feature_velocity} applies to lstm and gru only "
                 f"(a {self.kind} {'sees f_t-1 already' if self.kind == 'tdnn' else 'is the one-frame baseline'}); set it to 0"
             )
+        if isinstance(self.memory_steps, bool) or not isinstance(self.memory_steps, int) or self.memory_steps < 0:
+            raise ConfigError(f"{key}.memory_steps: {self.memory_steps!r} must be an integer >= 0 (0 = the state is never reset)")
+        if self.memory_steps > 0 and self.kind not in ("lstm", "gru"):
+            raise ConfigError(f"{key}.memory_steps: {self.memory_steps} applies to lstm and gru only (a {self.kind} has no "
+                              "recurrent state); set it to 0")
         if any(int(d) < 1 for d in self.mlp_dims):
             raise ConfigError(f"{key}.mlp_dims: {list(self.mlp_dims)} must be positive integers")
         if self.predict_image and (self.image_height % self.image_scale or self.image_width % self.image_scale):
@@ -125,8 +133,11 @@ class ModelConfig:
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
-        if self.action_space == "joint":  # the paper's; absent, so the paper config's checkpoints keep their bytes
+        # The paper's values are left out, so the paper config's checkpoints keep their bytes.
+        if self.action_space == "joint":
             del out["action_space"]
+        if self.memory_steps == 0:
+            del out["memory_steps"]
         return out
 
 
@@ -232,12 +243,20 @@ class MotionModel(nn.Module):
 
 
 class RecurrentModel(MotionModel):
-    """f_t ⊕ a_t (⊕ g (f_t - f_{t-1})) -> recurrent layer (hidden ``hidden_dim``) -> linear -> â_{t+1}."""
+    """f_t ⊕ a_t (⊕ g (f_t - f_{t-1})) -> recurrent layer (hidden ``hidden_dim``) -> linear -> â_{t+1}.
+
+    With ``memory_steps`` H > 0 the recurrent state is zero again at steps 0, H, 2H, ... of every
+    sequence, in :meth:`forward_parallel` (the sequence cut into windows of H steps) and in
+    :meth:`step` (the carry counts the steps), so the policy remembers at most the last H steps
+    and must read the phase of the motion from what it sees, not from a clock started at t = 0.
+    f_{t-1} (the velocity input) still comes from the step before, across a reset.
+    """
 
     rnn_class: type[nn.RNNBase] = nn.LSTM
 
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__(cfg)
+        self.memory_steps = int(cfg.memory_steps)
         self.velocity_gain = float(cfg.feature_velocity)
         width = self.feature_dim * (2 if self.velocity_gain > 0.0 else 1) + cfg.joint_dim
         self.rnn = self.rnn_class(width, cfg.hidden_dim, batch_first=True)
@@ -251,17 +270,26 @@ class RecurrentModel(MotionModel):
 
     def forward_parallel(self, features, joints):
         previous = torch.cat((features[:, :1], features[:, :-1]), dim=1)  # [B, T, E] f_{t-1}, f_{-1} = f_0
-        hidden, _ = self.rnn(self._inputs(features, previous, joints))  # [B, T, D]
+        x = self._inputs(features, previous, joints)  # [B, T, I]
+        h = self.memory_steps
+        if h == 0:
+            hidden, _ = self.rnn(x)  # [B, T, D]
+            return self.head(hidden), hidden
+        b, t, width = x.shape
+        windows = -(-t // h)
+        x = torch.cat((x, x.new_zeros(b, windows * h - t, width)), dim=1)  # [B, windows * H, I]
+        hidden, _ = self.rnn(x.reshape(b * windows, h, width))  # [B * windows, H, D]: each window from a zero state
+        hidden = hidden.reshape(b, windows * h, -1)[:, :t]  # [B, T, D]
         return self.head(hidden), hidden
 
     def step(self, feature, joint, carry=None):
         # One step with the recurrent layer's own weights through the fused cell
         # (torch.lstm_cell / gru_cell): the same function as the sequence call, with
         # far less per-call overhead (this loop also runs in training with feedback).
-        # carry = (recurrent state, f_{t-1}).
-        rnn_carry, previous = (None, feature) if carry is None else carry
+        # carry = (recurrent state, f_{t-1}, steps taken).
+        rnn_carry, previous, steps = (None, feature, 0) if carry is None else carry
         x = self._inputs(feature, previous, joint)  # [B, E (+ E) + J]
-        if rnn_carry is None:
+        if rnn_carry is None or (self.memory_steps and steps % self.memory_steps == 0):
             zeros = x.new_zeros(x.shape[0], self.state_dim)
             rnn_carry = (zeros, zeros) if self.kind == "lstm" else zeros
         r = self.rnn
@@ -271,7 +299,7 @@ class RecurrentModel(MotionModel):
         else:
             hidden = torch.gru_cell(x, rnn_carry, r.weight_ih_l0, r.weight_hh_l0, r.bias_ih_l0, r.bias_hh_l0)
             rnn_carry = hidden  # [B, D]
-        return self.head(hidden), hidden, (rnn_carry, feature)
+        return self.head(hidden), hidden, (rnn_carry, feature, steps + 1)
 
 
 class LSTMModel(RecurrentModel):
