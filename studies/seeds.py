@@ -9,13 +9,15 @@ Table I trials counts, under the folder's label (a label may name several folder
     python studies/seeds.py --folder baseline=<repro> --folder noise-0.1=<sweep>/0 --folder noise-0.1=<sweep>/2 \
         --runs 'proposed-lstm-*' --trials 10 --out seeds
 
-Per run, over the first ``--trials`` trials of each Table I cell: the successes; those at the
+Per run, over the first ``--trials`` trials of each Table I cell: the successes, in all and per belt
+condition (columns named after the conditions, with ``condition_trials`` trials each); those at the
 *training conditions* (taught lanes at the belt speeds the augmented data hold: fixed 50, 75 and
 100 rpm), which no design is done without (the open-loop replay of the data grasps 27/27 there);
 taught / untaught and fixed / step / random; the worst (condition, taught/untaught) cell; the
 failure labels; and the validation successes of the checkpoint the ``validate`` stage chose.
 Writes ``<out>/seeds.csv`` (one row per run), ``<out>/seeds.md`` (the runs and, per label, the
-mean ± sd over seeds) and ``<out>/seeds.png`` (each seed's successes per label).
+mean ± sd over seeds) and ``<out>/seeds.png`` (each seed's successes per label, in all, at the training conditions and per belt
+condition).
 
 ``--recorded LABEL=CSV`` adds the rows labelled LABEL of an earlier ``seeds.csv`` (or of
 ``reports/ablations_runs.csv``, which gathers them), so new runs stand beside recorded ones
@@ -32,7 +34,7 @@ from typing import Any, Sequence
 import pandas as pd
 
 from movgrasp.analysis.trials import labelled_folders
-from movgrasp.vocabulary import FAILURE_LABELS
+from movgrasp.vocabulary import CONDITIONS, FAILURE_LABELS
 
 #: Belt conditions whose speeds the augmented training data hold (speed ratios 1, 1.5, 2 of 50 rpm).
 TRAINING_CONDITIONS = ("fixed-50", "fixed-75", "fixed-100")
@@ -57,6 +59,10 @@ def run_row(label: str, folder: Path, run: str, trials: int) -> dict[str, Any] |
                fixed=int(d[d.condition.str.startswith("fixed")].success.sum()),
                step=int(d[d.condition.str.startswith("step")].success.sum()),
                random=int(d[d.condition == "random"].success.sum()))
+    per_condition = d.groupby("condition").success.agg(["sum", "count"])
+    row.update({c: int(per_condition.loc[c, "sum"]) for c in CONDITIONS if c in per_condition.index and c not in row})
+    counts = set(per_condition["count"])
+    row["condition_trials"] = counts.pop() if len(counts) == 1 else None  # trials per condition, when alike
     cells = d.groupby(["condition", "positions"]).success.agg(["sum", "count"])
     worst = (cells["sum"] / cells["count"]).idxmin()
     row.update(worst_cell=f"{worst[0]}, {worst[1]}", worst_successes=int(cells.loc[worst, "sum"]),
@@ -130,7 +136,10 @@ def draw(df: pd.DataFrame, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     labels = list(dict.fromkeys(df.label))
-    fig, axes = plt.subplots(1, 2, figsize=(max(6.0, 1.3 * len(labels) + 3.0), 3.4), sharey=True)
+    conditions = [c for c in CONDITIONS if c in df and df[c].notna().any()]
+    panels = 3 if conditions else 2
+    fig, axes = plt.subplots(1, panels, figsize=(max(6.0, 1.3 * len(labels) + 3.0) + (5.0 if conditions else 0.0), 3.4),
+                             sharey=True, gridspec_kw={"width_ratios": [1, 1, 1.6][:panels]})
     for ax, (column, total, title) in zip(axes, (("successes", "trials", "Table I"),
                                                  ("training_successes", "training_trials", "training conditions"))):
         for i, label in enumerate(labels):
@@ -140,6 +149,22 @@ def draw(df: pd.DataFrame, path: Path) -> None:
             ax.hlines(rate.mean(), i - 0.3, i + 0.3, color=f"C{i}", lw=2)
         ax.set_xticks(range(len(labels)), labels, rotation=25, ha="right", fontsize=8)
         ax.set_title(f"{title} (a dot per seed, bar: mean)", fontsize=9)
+    if conditions:  # per belt condition: a line per label through the seeds' mean, a dot per seed
+        ax = axes[2]
+        width = 0.8 / max(len(labels), 1)
+        for i, label in enumerate(labels):
+            g = df[(df.label == label) & df.condition_trials.notna()] if "condition_trials" in df else df.iloc[:0]
+            if g.empty:
+                continue
+            rates = 100.0 * g[conditions].div(g.condition_trials, axis=0)
+            x = [k + (i - (len(labels) - 1) / 2) * width for k in range(len(conditions))]
+            for k, c in enumerate(conditions):
+                ax.scatter([x[k]] * len(rates), rates[c], s=10, color=f"C{i}", zorder=3)
+            ax.plot(x, rates.mean().values, color=f"C{i}", lw=1.2, label=label)
+        ax.set_xticks(range(len(conditions)), conditions, rotation=25, ha="right", fontsize=8)
+        ax.set_title("per belt condition (a dot per seed, line: mean)", fontsize=9)
+        ax.legend(fontsize=7, loc="lower left")
+    for ax in axes:
         ax.set_ylim(0, 100)
         ax.grid(axis="y", alpha=0.3)
     axes[0].set_ylabel("success rate [%]")

@@ -51,6 +51,9 @@ def test_runs_are_tabulated_per_configuration_over_seeds(tmp_path):
     assert list(rows.worst_cell) == ["step-50-100, untaught", "fixed-68, taught", "fixed-100, taught"]
     assert list(rows.worst_successes) == [0, 0, 3]
     assert list(rows.knocked) == [5, 5, 0] and list(rows.validation_successes) == [5, 5, 5]
+    # per belt condition, with the trials each: a run without a condition leaves it empty
+    assert list(rows["fixed-100"]) == [1, 3, 3] and list(rows["step-50-100"].fillna(-1)) == [0, 2, -1]
+    assert list(rows["random"]) == [0, 0, 3] and set(rows.condition_trials) == {3}  # `random` was a column before
     summ = study.summary(rows)
     assert summ.loc["a", "mean"] == 7 and summ.loc["a", "runs"] == 2 and summ.loc["a", "knocked"] == 10
     text = (out / "seeds.md").read_text()
