@@ -255,6 +255,7 @@ models:
     feature_velocity: 0.0
     action_space: joint
     memory_steps: 0
+    frames: 2
   gru:
     kind: gru
     encoder:
@@ -290,6 +291,7 @@ models:
     feature_velocity: 0.0
     action_space: joint
     memory_steps: 0
+    frames: 2
   ffn:
     kind: ffn
     encoder:
@@ -325,6 +327,7 @@ models:
     feature_velocity: 0.0
     action_space: joint
     memory_steps: 0
+    frames: 2
   tdnn:
     kind: tdnn
     encoder:
@@ -360,6 +363,7 @@ models:
     feature_velocity: 0.0
     action_space: joint
     memory_steps: 0
+    frames: 2
 train:
   max_epochs: 1000
   lr: 0.001

@@ -26,3 +26,4 @@ gripper:                # how the run-time policy sends the predicted gripper co
 feature_velocity: 0.0   # lstm/gru: also feed g * (f_t - f_{t-1}), the image velocity (0 = off: the paper)
 action_space: joint     # joint (the paper: j1..j4 in rad) | tool: the tool point (x, y, z, pitch) in and out, joints by inverse kinematics
 memory_steps: 0         # lstm/gru: the recurrent state starts afresh every this many steps, in training and at run time (robomimic's RNN horizon); 0 = never (the paper)
+frames: 2               # tdnn: the frames it reads, f_{t-frames+1} ... f_t (the paper: 2, frames t-1 and t); 2 for the others

@@ -89,3 +89,4 @@ def test_the_paper_value_leaves_the_checkpoint_unchanged_and_bad_values_are_refu
     for value, kind in ((-1, "lstm"), (2.5, "lstm"), (True, "gru"), (10, "tdnn"), (10, "ffn")):
         with pytest.raises(ConfigError, match=r"^models\.m\.memory_steps: "):
             model_config_from_mapping({**base, "kind": kind, "memory_steps": value}, key="models.m")
+

@@ -93,6 +93,8 @@ class ModelConfig:
     # lstm/gru: the recurrent state starts afresh every this many steps from the sequence's (episode's)
     # start, in training and at run time (robomimic's RNN horizon); 0 = never (the paper)
     memory_steps: int = 0
+    # tdnn: the frames it reads, f_{t-frames+1} ... f_t (the paper's: 2, frames t-1 and t)
+    frames: int = 2
 
     def validate(self, key: str = "model") -> None:
         """Raise :class:`ConfigError` naming ``key`` on a value outside its allowed range."""
@@ -119,6 +121,10 @@ class ModelConfig:
         if self.memory_steps > 0 and self.kind not in ("lstm", "gru"):
             raise ConfigError(f"{key}.memory_steps: {self.memory_steps} applies to lstm and gru only (a {self.kind} has no "
                               "recurrent state); set it to 0")
+        if isinstance(self.frames, bool) or not isinstance(self.frames, int) or self.frames < 2:
+            raise ConfigError(f"{key}.frames: {self.frames!r} must be an integer >= 2 (a tdnn reads frames t-1 and t at least)")
+        if self.frames != 2 and self.kind != "tdnn":
+            raise ConfigError(f"{key}.frames: {self.frames} applies to tdnn only (a {self.kind} reads one frame per step); set it to 2")
         if any(int(d) < 1 for d in self.mlp_dims):
             raise ConfigError(f"{key}.mlp_dims: {list(self.mlp_dims)} must be positive integers")
         if self.predict_image and (self.image_height % self.image_scale or self.image_width % self.image_scale):
@@ -138,6 +144,8 @@ class ModelConfig:
             del out["action_space"]
         if self.memory_steps == 0:
             del out["memory_steps"]
+        if self.frames == 2:
+            del out["frames"]
         return out
 
 
@@ -349,20 +357,27 @@ class FeedForwardModel(MotionModel):
 class TimeDelayModel(FeedForwardModel):
     """The paper's proposed fix for the feed-forward baseline: frames t-1 and t (a TDNN).
 
-    Input f_{t-1} ⊕ f_t ⊕ a_t; at the first step f_{-1} = f_0. ``carry`` is f_{t-1}.
+    Input f_{t-1} ⊕ f_t ⊕ a_t; at the first step f_{-1} = f_0. With ``frames`` K > 2 the net reads
+    f_{t-K+1} ⊕ ... ⊕ f_t ⊕ a_t, the frames before the first step taken as f_0 (the paper's section V
+    remark: "images of the past few steps"). ``carry`` is the K - 1 frames before f_t, oldest first.
     """
 
     kind = "tdnn"
-    frames_in = 2
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        self.frames_in = int(cfg.frames)
+        super().__init__(cfg)
 
     def forward_parallel(self, features, joints):
-        previous = torch.cat((features[:, :1], features[:, :-1]), dim=1)  # [B, T, E] f_{t-1}
-        return self._predict(torch.cat((previous, features, joints), dim=-1))
+        t = features.shape[1]
+        padded = torch.cat([features[:, :1]] * (self.frames_in - 1) + [features], dim=1)  # [B, K - 1 + T, E]
+        frames = [padded[:, k:k + t] for k in range(self.frames_in)]  # f_{t-K+1}, ..., f_t, each [B, T, E]
+        return self._predict(torch.cat((*frames, joints), dim=-1))
 
     def step(self, feature, joint, carry=None):
-        previous = feature if carry is None else carry
-        prediction, state = self._predict(torch.cat((previous, feature, joint), dim=-1))
-        return prediction, state, feature
+        earlier = (feature,) * (self.frames_in - 1) if carry is None else carry
+        prediction, state = self._predict(torch.cat((*earlier, feature, joint), dim=-1))
+        return prediction, state, (*earlier[1:], feature)
 
 
 MODEL_CLASSES: dict[str, type[MotionModel]] = {
