@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
 import pytest
 import torch
 
 from movgrasp.errors import ConfigError
-from movgrasp.models import JointNormalizer, Policy, build_model, save_checkpoint
-from movgrasp.models.checkpoint import checkpoint_meta
+from movgrasp.models import build_model
 from movgrasp.models.networks import model_config_from_mapping
 
-from tiny_data import make_dataset, tiny_model_config
+from tiny_data import assert_policy_steps_as_forward, make_dataset, tiny_model_config
 
 H = 3  # the tiny sequences have 20 steps: six windows and a short last one
 
@@ -66,20 +64,7 @@ def test_the_output_forgets_inputs_older_than_the_memory(kind):
 
 @pytest.mark.parametrize("kind", ["lstm", "gru"])
 def test_the_run_time_policy_resets_its_state_where_training_did(tmp_path, kind):
-    model, ds = _model(kind, H), make_dataset()
-    normalizer = JointNormalizer.fit([ds.joints, ds.commands], [ds.mask, ds.mask])
-    meta = checkpoint_meta(name=kind, method="proposed", seed=0, model_config=model.cfg, train_config={},
-                           joint_input="measured", normalizer=normalizer)
-    save_checkpoint(tmp_path / "p.ckpt", model, meta)
-    policy = Policy.from_checkpoint(tmp_path / "p.ckpt", expected_kind=kind, input_mixing=1.0)
-    ids = [0, 3]
-    images = torch.from_numpy(ds.frames).permute(0, 3, 1, 2).float() / 255
-    with torch.no_grad():
-        features = model.encode(images)[torch.from_numpy(ds.frame_index[ids]).long()]
-        want = normalizer.denormalize(model(features, normalizer.normalize(torch.from_numpy(ds.joints[ids]))).joints).numpy()
-    policy.reset(batch_size=2)
-    got = np.stack([policy.step(ds.frames[ds.frame_index[ids, t]], ds.joints[ids, t]) for t in range(ds.length)], 1)
-    np.testing.assert_allclose(got, want, atol=1e-5, rtol=1e-4)
+    assert_policy_steps_as_forward(tmp_path / "p.ckpt", _model(kind, H), make_dataset())
 
 
 def test_the_paper_value_leaves_the_checkpoint_unchanged_and_bad_values_are_refused():

@@ -72,3 +72,25 @@ def tiny_model_config(kind: str = "lstm", encoder: str = "keypoint") -> ModelCon
         hidden_dim=12,
         mlp_dims=[16],
     )
+
+
+def assert_policy_steps_as_forward(path, model, ds: SequenceDataset, ids=(0, 3)) -> None:
+    """Save ``model`` to ``path``; its run-time Policy, stepped over sequences ``ids``, equals the batched forward."""
+    import torch
+
+    from movgrasp.models import JointNormalizer, Policy, save_checkpoint
+    from movgrasp.models.checkpoint import checkpoint_meta
+
+    normalizer = JointNormalizer.fit([ds.joints, ds.commands], [ds.mask, ds.mask])
+    meta = checkpoint_meta(name=model.kind, method="proposed", seed=0, model_config=model.cfg, train_config={},
+                           joint_input="measured", normalizer=normalizer)
+    save_checkpoint(path, model, meta)
+    policy = Policy.from_checkpoint(path, expected_kind=model.kind, input_mixing=1.0)
+    ids = list(ids)
+    images = torch.from_numpy(ds.frames).permute(0, 3, 1, 2).float() / 255
+    with torch.no_grad():
+        features = model.encode(images)[torch.from_numpy(ds.frame_index[ids]).long()]
+        want = normalizer.denormalize(model(features, normalizer.normalize(torch.from_numpy(ds.joints[ids]))).joints).numpy()
+    policy.reset(batch_size=len(ids))
+    got = np.stack([policy.step(ds.frames[ds.frame_index[ids, t]], ds.joints[ids, t]) for t in range(ds.length)], 1)
+    np.testing.assert_allclose(got, want, atol=1e-5, rtol=1e-4)
