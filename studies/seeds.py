@@ -164,10 +164,9 @@ def draw(df: pd.DataFrame, path: Path) -> None:
 
     labels = list(dict.fromkeys(df.label))
     conditions = [c for c in CONDITIONS if c in df and df[c].notna().any()]
-    validated = "validation_successes" in df and df.validation_successes.notna().any()
-    ratios = [1.0, 1.0] + ([1.6] if conditions else []) + ([0.9] if validated else [])
-    fig, axes = plt.subplots(1, len(ratios), figsize=(max(6.0, 1.3 * len(labels) + 3.0) + 5.0 * (len(ratios) - 2), 3.4),
-                             sharey=True, gridspec_kw={"width_ratios": ratios})
+    panels = 3 if conditions else 2
+    fig, axes = plt.subplots(1, panels, figsize=(max(6.0, 1.3 * len(labels) + 3.0) + (5.0 if conditions else 0.0), 3.4),
+                             sharey=True, gridspec_kw={"width_ratios": [1, 1, 1.6][:panels]})
     for ax, (column, total, title) in zip(axes, (("successes", "trials", "Table I"),
                                                  ("training_successes", "training_trials", "training conditions"))):
         for i, label in enumerate(labels):
@@ -192,17 +191,6 @@ def draw(df: pd.DataFrame, path: Path) -> None:
         ax.set_xticks(range(len(conditions)), conditions, rotation=25, ha="right", fontsize=8)
         ax.set_title("per belt condition (a dot per seed, line: mean)", fontsize=9)
         ax.legend(fontsize=7, loc="lower left")
-    if validated:  # the one screen that ranks runs as Table I does, or not: a dot per run
-        ax = axes[-1]
-        for i, label in enumerate(labels):
-            g = df[(df.label == label) & df.validation_successes.notna()]
-            ax.scatter(100.0 * g.validation_successes / g.validation_trials, 100.0 * g.successes / g.trials,
-                       s=18, color=f"C{i}", zorder=3)
-        rho = screens(df).loc["validation_successes", "spearman"]
-        ax.set_xlim(0, 100)
-        ax.set_xlabel("validation rollouts of the chosen checkpoint [%]", fontsize=8)
-        ax.set_title(f"Table I against validation (ρ = {rho:+.2f})" if pd.notna(rho) else "Table I against validation",
-                     fontsize=9)
     for ax in axes:
         ax.set_ylim(0, 100)
         ax.grid(axis="y", alpha=0.3)
