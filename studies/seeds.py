@@ -14,10 +14,7 @@ condition (columns named after the conditions, with ``condition_trials`` trials 
 *training conditions* (taught lanes at the belt speeds the augmented data hold: fixed 50, 75 and
 100 rpm), which no design is done without (the open-loop replay of the data grasps 27/27 there);
 taught / untaught and fixed / step / random; the worst (condition, taught/untaught) cell; the
-failure labels; the validation successes of the checkpoint the ``validate`` stage chose; and the
-cheap screens of ``metrics.json`` (best and free-running validation loss, the attention figures'
-mean object sensitivity and object-x R²), with each one's Spearman rank correlation with the
-Table I successes over all runs given: which of them ranks runs as the closed loop does.
+failure labels; and the validation successes of the checkpoint the ``validate`` stage chose.
 Writes ``<out>/seeds.csv`` (one row per run), ``<out>/seeds.md`` (the runs and, per label, the
 mean ± sd over seeds) and ``<out>/seeds.png`` (each seed's successes per label, in all, at the training conditions and per belt
 condition).
@@ -77,11 +74,7 @@ def run_row(label: str, folder: Path, run: str, trials: int) -> dict[str, Any] |
         if len(chosen):
             row.update(validated=str(chosen.checkpoint.iloc[0]), validation_successes=int(chosen.successes.iloc[0]),
                        validation_trials=int(chosen.trials.iloc[0]))
-    # the cheap screens, which cost no closed loop: the losses and the attention figures of training
-    attention = metrics.get("attention") or {}
-    row.update(best_val_loss=metrics.get("best_val_loss"), val_free_loss=metrics.get("val_free_loss"),
-               object_sensitivity_rad=attention.get("mean_object_sensitivity_rad"),
-               object_x_r2=attention.get("object_x_r2"))
+    row["best_val_loss"] = metrics.get("best_val_loss")
     return row
 
 
@@ -118,21 +111,6 @@ def summary(df: pd.DataFrame) -> pd.DataFrame:
     return out.join(g[["successes", "training_successes", *FAILURE_LABELS]].sum())
 
 
-#: Figures known before the closed loop of Table I, each with the sign it should have if it ranks runs well.
-SCREENS = {"validation_successes": "+", "best_val_loss": "−", "val_free_loss": "−",
-           "object_sensitivity_rad": "+", "object_x_r2": "+"}
-
-
-def screens(df: pd.DataFrame) -> pd.DataFrame:
-    """Per screen: the runs that have it, and its Spearman rank correlation with the Table I successes."""
-    rows = []
-    for name, sign in SCREENS.items():
-        have = df[[name, "successes"]].dropna() if name in df else pd.DataFrame()
-        rho = have[name].rank().corr(have.successes.rank()) if len(have) > 2 else float("nan")
-        rows.append({"screen": name, "expected_sign": sign, "runs": len(have), "spearman": rho})
-    return pd.DataFrame(rows).set_index("screen")
-
-
 def markdown(df: pd.DataFrame, summ: pd.DataFrame) -> str:
     lines = ["| configuration | runs | Table I successes per run, mean ± sd [min–max] | at the training conditions, mean per run | "
              + " | ".join(FAILURE_LABELS) + " |", "|---|---:|---|---|" + "---:|" * len(FAILURE_LABELS)]
@@ -148,11 +126,6 @@ def markdown(df: pd.DataFrame, summ: pd.DataFrame) -> str:
         lines.append(f"| {r.label} | {r.run} | {r.successes}/{r.trials} | {r.training_successes}/{r.training_trials} | "
                      f"{r.taught} / {r.untaught} | {r.fixed} / {r.step} / {r.random} | "
                      f"{r.worst_successes}/{r.worst_trials} ({r.worst_cell}) | {validation} |")
-    lines += ["", "| screen (before Table I) | sign if it ranks runs well | runs | Spearman ρ with Table I successes |",
-              "|---|---|---:|---:|"]
-    for name, r in screens(df).iterrows():
-        rho = "–" if pd.isna(r.spearman) else f"{r.spearman:+.2f}"
-        lines.append(f"| {name} | {r.expected_sign} | {int(r.runs)} | {rho} |")
     return "\n".join(lines) + "\n"
 
 

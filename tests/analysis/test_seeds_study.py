@@ -29,9 +29,7 @@ def _run(folder: Path, run: str, seed: int, successes: dict[tuple[str, str], int
     results.mkdir(parents=True)
     pd.DataFrame(rows).to_csv(results / "trials.csv", index=False)
     (folder / "models" / run).mkdir(parents=True)
-    (folder / "models" / run / "metrics.json").write_text(json.dumps(
-        {"seed": seed, "best_val_loss": 0.001, "val_free_loss": 0.002 + seed,
-         "attention": {"mean_object_sensitivity_rad": 0.1 * (seed + 1), "object_x_r2": 0.9}}))
+    (folder / "models" / run / "metrics.json").write_text(json.dumps({"seed": seed, "best_val_loss": 0.001}))
     (folder / "results" / "validation" / run).mkdir(parents=True)
     pd.DataFrame({"checkpoint": ["best", "last"], "epochs": [9, 10], "successes": [3, 5], "trials": [8, 8],
                   "chosen": [False, True]}).to_csv(folder / "results" / "validation" / run / "checkpoints.csv", index=False)
@@ -53,13 +51,6 @@ def test_runs_are_tabulated_per_configuration_over_seeds(tmp_path):
     assert list(rows.worst_cell) == ["step-50-100, untaught", "fixed-68, taught", "fixed-100, taught"]
     assert list(rows.worst_successes) == [0, 0, 3]
     assert list(rows.knocked) == [5, 5, 0] and list(rows.validation_successes) == [5, 5, 5]
-    # the cheap screens come from each run's metrics.json
-    assert list(rows.val_free_loss) == [0.002, 1.002, 0.002] and list(rows.object_sensitivity_rad) == [0.1, 0.2, 0.1]
-    assert set(rows.object_x_r2) == {0.9}
-    ranks = study.screens(rows)  # successes 7, 7, 12 against free losses 0.002, 1.002, 0.002
-    assert ranks.loc["val_free_loss", "runs"] == 3 and ranks.loc["val_free_loss", "spearman"] == pytest.approx(-0.5)
-    assert pd.isna(ranks.loc["object_x_r2", "spearman"])  # alike in every run: it ranks nothing
-    assert "| val_free_loss | − | 3 | -0.50 |" in (out / "seeds.md").read_text()
     # per belt condition, with the trials each: a run without a condition leaves it empty
     assert list(rows["fixed-100"]) == [1, 3, 3] and list(rows["step-50-100"].fillna(-1)) == [0, 2, -1]
     assert list(rows["random"]) == [0, 0, 3] and set(rows.condition_trials) == {3}  # `random` was a column before
