@@ -7,6 +7,7 @@ every step (so the recurrent state is covered). One torch thread, as the stages 
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -68,6 +69,7 @@ CASES = {
     "paper-lstm": dict(cfg=ModelConfig(kind="lstm")),
     "mixing": dict(cfg=tiny_model_config("lstm"), input_mixing=0.5),
     "previous-command": dict(cfg=tiny_model_config("tdnn"), joint_input="previous_command"),
+    "chunks": dict(cfg=dataclasses.replace(tiny_model_config("tdnn"), chunk=3, chunk_decay=0.5)),
 }
 
 

@@ -207,6 +207,26 @@ def object_keypoint_loss(features: torch.Tensor, images: torch.Tensor) -> torch.
     return (seen * distance).sum() / seen.sum().clamp(min=1.0)
 
 
+def chunk_loss(
+    chunks: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, step_weight: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Mean over the offsets of the masked MSE of the commands after the next one.
+
+    ``chunks`` [B, T, K - 1, J] holds â_{t+2} ... â_{t+K} (normalised) at each step t; the one at
+    offset k (k = 2 .. K) is scored against ``target`` [B, T, J] k - 1 steps later, where both
+    steps are real (``mask`` [B, T]); ``step_weight`` [B, T] is the weight of the target's step.
+    """
+    t = target.shape[1]
+    losses = []
+    for j in range(chunks.shape[2]):
+        shift = j + 1
+        if shift >= t:
+            break
+        weight = None if step_weight is None else step_weight[:, shift:]
+        losses.append(masked_mse(chunks[:, :t - shift, j], target[:, shift:], mask[:, shift:] & mask[:, :t - shift], weight))
+    return torch.stack(losses).mean() if losses else chunks.sum() * 0.0
+
+
 # --------------------------------------------------------------------------- module
 
 
@@ -270,6 +290,11 @@ class MotionLightningModule(pl.LightningModule):
             step_weight = closing if step_weight is None else step_weight * closing
         joint_loss = masked_mse(out.joints, target, mask, step_weight)
         result = {"joint_loss": joint_loss, "loss": cfg.joint_loss_weight * joint_loss}
+        if out.chunks is not None:
+            # Every command of the chunk weighs as the next one does (ACT): the loss is their mean.
+            result["chunk_loss"] = chunk_loss(out.chunks, target, mask, step_weight)
+            k = out.chunks.shape[2] + 1
+            result["loss"] = cfg.joint_loss_weight * (joint_loss + (k - 1) * result["chunk_loss"]) / k
         if train and cfg.object_keypoint_weight > 0:
             result["object_loss"] = object_keypoint_loss(frame_features, images)
             result["loss"] = result["loss"] + cfg.object_keypoint_weight * result["object_loss"]
@@ -304,7 +329,7 @@ class MotionLightningModule(pl.LightningModule):
             self._diverged(f"the training loss is {loss.item()}")
         size = batch["mask"].shape[0]
         self.log("train_loss", loss, on_step=False, on_epoch=True, batch_size=size, sync_dist=True)
-        for name in ("image_loss", "object_loss"):
+        for name in ("image_loss", "object_loss", "chunk_loss"):
             if name in losses:
                 self.log(f"train_{name}", losses[name], on_step=False, on_epoch=True, batch_size=size, sync_dist=True)
         return loss

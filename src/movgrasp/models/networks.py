@@ -95,6 +95,12 @@ class ModelConfig:
     memory_steps: int = 0
     # tdnn: the frames it reads, f_{t-frames+1} ... f_t (the paper's: 2, frames t-1 and t)
     frames: int = 2
+    # Action chunks (ACT, Zhao et al. 2023): each step also predicts the commands after the next one,
+    # â_{t+1} ... â_{t+chunk}, all in the loss; at run time the command sent for a step is the
+    # weighted mean of every prediction made for it (temporal ensembling). 1 = the next command only (the paper)
+    chunk: int = 1
+    # The ensemble's weights exp(-chunk_decay * i), i = 0 for the oldest prediction (ACT's m); 0 = a plain mean
+    chunk_decay: float = 0.0
 
     def validate(self, key: str = "model") -> None:
         """Raise :class:`ConfigError` naming ``key`` on a value outside its allowed range."""
@@ -125,6 +131,12 @@ class ModelConfig:
             raise ConfigError(f"{key}.frames: {self.frames!r} must be an integer >= 2 (a tdnn reads frames t-1 and t at least)")
         if self.frames != 2 and self.kind != "tdnn":
             raise ConfigError(f"{key}.frames: {self.frames} applies to tdnn only (a {self.kind} reads one frame per step); set it to 2")
+        if isinstance(self.chunk, bool) or not isinstance(self.chunk, int) or self.chunk < 1:
+            raise ConfigError(f"{key}.chunk: {self.chunk!r} must be an integer >= 1 (1 = the next command only)")
+        if not self.chunk_decay >= 0.0:
+            raise ConfigError(f"{key}.chunk_decay: {self.chunk_decay} must be >= 0 (0 = a plain mean)")
+        if self.chunk_decay != 0.0 and self.chunk == 1:
+            raise ConfigError(f"{key}.chunk_decay: {self.chunk_decay} applies with {key}.chunk > 1 only; set it to 0")
         if any(int(d) < 1 for d in self.mlp_dims):
             raise ConfigError(f"{key}.mlp_dims: {list(self.mlp_dims)} must be positive integers")
         if self.predict_image and (self.image_height % self.image_scale or self.image_width % self.image_scale):
@@ -146,6 +158,8 @@ class ModelConfig:
             del out["memory_steps"]
         if self.frames == 2:
             del out["frames"]
+        if self.chunk == 1 and self.chunk_decay == 0.0:
+            del out["chunk"], out["chunk_decay"]
         return out
 
 
@@ -166,6 +180,7 @@ class SequenceOutput(NamedTuple):
     joints: torch.Tensor  # [B, T, J] predicted next joints â_{t+1} (normalised)
     states: torch.Tensor  # [B, T, D] internal state after each step
     images: torch.Tensor | None  # [B, T, C, H/s, W/s] predicted next frames, or None
+    chunks: torch.Tensor | None = None  # [B, T, chunk - 1, J] the commands after: â_{t+2} ... â_{t+chunk}, or None
 
 
 class MotionModel(nn.Module):
@@ -174,6 +189,9 @@ class MotionModel(nn.Module):
     ``forward`` runs whole sequences (training, offline analysis); ``step`` runs one
     control step with an explicit ``carry`` (the recurrent state, or the previous
     frame's features for ``tdnn``). Both give the same numbers for the same inputs.
+
+    With ``chunk`` K > 1 a second head reads the same state and predicts the K - 1 commands
+    after the next one (:meth:`predict_chunk`); the first head, and so ``step``, stay as they are.
     """
 
     kind = ""
@@ -205,6 +223,16 @@ class MotionModel(nn.Module):
         """Frames [F, C, H, W] scaled to [0, 1] -> features [F, E]."""
         return self.encoder(images)
 
+    def _build_chunk_head(self) -> None:
+        """The head of the commands after the next one; called last in ``__init__``, so that the
+        other layers are initialised as without it."""
+        k = int(self.cfg.chunk)
+        self.chunk_head = nn.Linear(self.state_dim, (k - 1) * self.joint_dim) if k > 1 else None
+
+    def predict_chunk(self, states: torch.Tensor) -> torch.Tensor:
+        """States [..., D] -> the commands after the next one, [..., chunk - 1, J] (needs ``chunk`` > 1)."""
+        return self.chunk_head(states).reshape(*states.shape[:-1], int(self.cfg.chunk) - 1, self.joint_dim)
+
     def decode_image(self, states: torch.Tensor) -> torch.Tensor:
         """States [..., D] -> predicted next frames [..., C, H/s, W/s] (needs ``predict_image``)."""
         return self.image_decoder(states).reshape(*states.shape[:-1], *self._decoded_shape)
@@ -228,7 +256,8 @@ class MotionModel(nn.Module):
         else:
             predictions, states = self._forward_mixed(features, joints, float(mixing), mixing_mode)
         images = self.decode_image(states) if self.image_decoder is not None else None
-        return SequenceOutput(predictions, states, images)
+        chunks = self.predict_chunk(states) if self.chunk_head is not None else None
+        return SequenceOutput(predictions, states, images, chunks)
 
     def _forward_mixed(self, features, joints, mixing: float, mode: str):
         if mode not in MIXING_MODES:
@@ -269,6 +298,7 @@ class RecurrentModel(MotionModel):
         width = self.feature_dim * (2 if self.velocity_gain > 0.0 else 1) + cfg.joint_dim
         self.rnn = self.rnn_class(width, cfg.hidden_dim, batch_first=True)
         self.head = nn.Linear(cfg.hidden_dim, cfg.joint_dim)
+        self._build_chunk_head()
 
     def _inputs(self, features: torch.Tensor, previous: torch.Tensor, joints: torch.Tensor) -> torch.Tensor:
         """[..., E] f_t, [..., E] f_{t-1}, [..., J] a_t -> the recurrent layer's input."""
@@ -341,6 +371,7 @@ class FeedForwardModel(MotionModel):
         # The layer just before the action output (the red box of the paper's Fig. 7a).
         self.pre_output = nn.Sequential(nn.Linear(width, cfg.hidden_dim), nn.LeakyReLU(cfg.negative_slope))
         self.head = nn.Linear(cfg.hidden_dim, cfg.joint_dim)
+        self._build_chunk_head()
 
     def _predict(self, inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         state = self.pre_output(self.mlp(inputs))  # [..., D]

@@ -16,6 +16,10 @@ default) feeds the sensor only. A model trained to read the previous command
 (``joint_input: previous_command``) is fed its own previous prediction from the second
 step on; the measured joints are used at the first step only.
 
+With ``chunk`` K > 1 (action chunks, ACT) the command sent is the weighted mean of the K
+predictions made for that step by the last K steps (temporal ensembling); the gripper mode
+then applies to that mean.
+
 Batch invariance: a row's commands and state are the same bits whatever the batch size,
 the row's place in it and the other rows' contents. CPU kernels choose their summation
 order by the shape of the call, and on some CPUs also by a row's place in it (on an AMD
@@ -29,6 +33,7 @@ call (``tests/models/test_policy_batch_invariance.py``,
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -141,6 +146,7 @@ class Policy:
         self._carry: list[Any] | None = None  # the model's carry, one per row
         self._previous: torch.Tensor | None = None  # [B, J] previous prediction, normalised
         self._state: torch.Tensor | None = None
+        self._chunks: list[torch.Tensor] = []  # chunk > 1: the last chunks [B, K, J] predicted, newest first
         self._gripper_closed = np.zeros(batch_size, dtype=bool)  # hysteresis decision per trial
 
     def _send_gripper(self, command: np.ndarray) -> np.ndarray:
@@ -190,12 +196,33 @@ class Policy:
             if self._mixing < 1.0:
                 sensor = self._mixing * sensor + (1.0 - self._mixing) * self._previous
         prediction, self._state = self._run_model(image, sensor)
+        if self.model.chunk_head is not None:
+            prediction = self._ensemble(prediction)
         self._previous = prediction
         command = self.checkpoint.normalizer.denormalize(prediction).cpu().numpy().astype(np.float32)
         command = self._send_gripper(command)
         if tool:
             command = joints_from_tool(command).astype(np.float32)
         return command[0] if single else command
+
+    def _ensemble(self, prediction: torch.Tensor) -> torch.Tensor:
+        """The command for the next step from every chunk that predicted it (ACT's temporal ensembling).
+
+        ``prediction`` [B, J] is this step's â_{t+1}; its chunk adds â_{t+2} ... â_{t+K} from the
+        state, one row per call. The chunk made j steps ago predicted the next step at offset
+        j + 1; the predictions weigh exp(-chunk_decay * i), i = 0 for the oldest. Element-wise
+        over rows, so a row keeps its bits whatever the batch.
+        """
+        rows = [self.model.predict_chunk(self._state[r:r + 1].clone()) for r in range(prediction.shape[0])]
+        chunk = torch.cat((prediction[:, None], torch.cat(rows)), dim=1)  # [B, K, J]
+        self._chunks = [chunk, *self._chunks][:chunk.shape[1]]
+        n, decay = len(self._chunks), float(self.checkpoint.model_config.chunk_decay)
+        weights = [math.exp(-decay * (n - 1 - j)) for j in range(n)]  # newest first: the oldest has i = 0
+        total = sum(weights)
+        command = self._chunks[0][:, 0] * (weights[0] / total)
+        for j in range(1, n):
+            command = command + self._chunks[j][:, j] * (weights[j] / total)
+        return command
 
     def _run_model(self, image: np.ndarray, sensor: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The network on uint8 frames [B, H, W, 3] and normalised joints [B, J], row by row in effect.

@@ -1,0 +1,117 @@
+"""models.<name>.chunk: action chunks in the loss, temporal ensembling at run time (ACT)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from movgrasp.errors import ConfigError
+from movgrasp.models import JointNormalizer, Policy, build_model, save_checkpoint
+from movgrasp.models.checkpoint import checkpoint_meta
+from movgrasp.models.lightning_module import TrainConfig, TrainerConfig, chunk_loss
+from movgrasp.models.networks import model_config_from_mapping
+from movgrasp.models.training import train_model
+
+from tiny_data import make_dataset, tiny_model_config
+
+
+def test_one_step_chunks_leave_the_checkpoint_unchanged_and_bad_values_are_refused():
+    cfg = tiny_model_config("lstm")
+    assert "chunk" not in cfg.to_dict() and "chunk_decay" not in cfg.to_dict()
+    torch.manual_seed(0)
+    assert build_model(cfg).chunk_head is None
+    base = cfg.to_dict()
+    for extra in ({"chunk": 0}, {"chunk": 2.0}, {"chunk": True}, {"chunk": 3, "chunk_decay": -0.1}, {"chunk_decay": 0.5}):
+        key = next(iter(extra)) if "chunk_decay" not in extra else "chunk_decay"
+        with pytest.raises(ConfigError, match=rf"^models\.m\.{key}: "):
+            model_config_from_mapping({**base, **extra}, key="models.m")
+
+
+@pytest.mark.parametrize("kind", ["lstm", "tdnn"])
+def test_the_chunk_head_is_added_last_and_reads_the_state(kind):
+    cfg = tiny_model_config(kind)
+    torch.manual_seed(0)
+    plain = build_model(cfg)
+    torch.manual_seed(0)
+    chunked = build_model(dataclasses.replace(cfg, chunk=4))
+    extra = set(chunked.state_dict()) - set(plain.state_dict())
+    assert extra == {"chunk_head.weight", "chunk_head.bias"}
+    for name, value in plain.state_dict().items():
+        assert torch.equal(value, chunked.state_dict()[name]), name  # the other layers start as without the head
+    ds = make_dataset()
+    images = torch.from_numpy(ds.frames).permute(0, 3, 1, 2).float() / 255
+    with torch.no_grad():
+        features = chunked.encode(images)[torch.from_numpy(ds.frame_index).long()]
+        out = chunked(features, torch.from_numpy(ds.joints))
+        reference = plain(features, torch.from_numpy(ds.joints))
+    assert out.chunks.shape == (len(ds), ds.length, 3, 5)
+    assert torch.equal(out.joints, reference.joints) and reference.chunks is None
+    torch.testing.assert_close(out.chunks, chunked.predict_chunk(out.states))
+
+
+def test_chunk_loss_scores_each_offset_against_the_target_that_many_steps_later():
+    torch.manual_seed(0)
+    target = torch.randn(2, 6, 3)
+    mask = torch.ones(2, 6, dtype=torch.bool)
+    mask[1, 4:] = False
+    chunks = torch.stack([torch.cat((target[:, j + 1:], torch.zeros(2, j + 1, 3)), 1) for j in range(2)], 2)  # exact
+    assert chunk_loss(chunks, target, mask).item() == 0.0
+    chunks[1, 3, 0] += 10.0  # predicts step 4 of sequence 1: padding, not scored
+    chunks[0, 5, 1] += 10.0  # predicts step 7 of a 6-step sequence: not scored
+    assert chunk_loss(chunks, target, mask).item() == 0.0
+    chunks[0, 0, 1] += 3.0  # predicts step 2 of sequence 0: scored at offset 3
+    # offset 2: all errors zero over 5 + 3 scored steps; offset 3: one step of error 9 per joint, 4 + 2 steps
+    assert chunk_loss(chunks, target, mask).item() == pytest.approx(0.5 * (0.0 + 9.0 / 6))
+
+
+def _policy_and_model(tmp_path, cfg):
+    torch.manual_seed(0)
+    model = build_model(cfg).eval()
+    ds = make_dataset()
+    normalizer = JointNormalizer.fit([ds.joints, ds.commands], [ds.mask, ds.mask])
+    meta = checkpoint_meta(name=cfg.kind, method="proposed", seed=0, model_config=cfg, train_config={},
+                           joint_input="measured", normalizer=normalizer)
+    save_checkpoint(tmp_path / "p.ckpt", model, meta)
+    return Policy.from_checkpoint(tmp_path / "p.ckpt"), model, ds, normalizer
+
+
+@pytest.mark.parametrize("decay", [0.0, 0.7])
+def test_the_policy_sends_the_weighted_mean_of_every_prediction_made_for_the_step(tmp_path, decay):
+    k = 3
+    cfg = dataclasses.replace(tiny_model_config("lstm"), chunk=k, chunk_decay=decay)
+    policy, model, ds, normalizer = _policy_and_model(tmp_path, cfg)
+    ids = [0, 3]
+    images = torch.from_numpy(ds.frames).permute(0, 3, 1, 2).float() / 255
+    with torch.no_grad():
+        features = model.encode(images)[torch.from_numpy(ds.frame_index[ids]).long()]
+        out = model(features, normalizer.normalize(torch.from_numpy(ds.joints[ids])))
+    full = torch.cat((out.joints[:, :, None], out.chunks), 2)  # [B, T, K, J]: offsets 1..K made at each step
+    policy.reset(batch_size=len(ids))
+    for t in range(ds.length):
+        got = policy.step(ds.frames[ds.frame_index[ids, t]], ds.joints[ids, t])
+        made = list(range(t, max(t - k, -1), -1))  # the steps whose chunk predicts step t + 1, newest first
+        weights = [math.exp(-decay * i) for i in range(len(made))][::-1]  # i = 0 for the oldest
+        want = sum(w * full[:, s, t - s] for w, s in zip(weights, made)) / sum(weights)
+        np.testing.assert_allclose(got, normalizer.denormalize(want).numpy(), atol=1e-5, rtol=1e-4, err_msg=f"step {t}")
+    with torch.no_grad():  # the same steps sent as predicted would be the first head's alone: the ensemble differs
+        assert not np.allclose(got, normalizer.denormalize(out.joints[:, -1]).numpy(), atol=1e-4)
+
+
+def test_a_chunked_model_trains_and_logs_its_chunk_loss(datasets_dir, tmp_path):
+    cfg = dataclasses.replace(tiny_model_config("tdnn"), chunk=3)
+    metrics = train_model(
+        name="tdnn", method="proposed", seed=0, model_cfg=cfg,
+        train_cfg=TrainConfig(max_epochs=3, lr=0.01, checkpoint_every_n_epochs=1, key_step_weight=2.0),
+        trainer_cfg=TrainerConfig(), train_path=datasets_dir / "proposed.npz",
+        val_path=datasets_dir / "test.npz", out_dir=tmp_path / "run",
+    )
+    assert np.isfinite(metrics["val_loss"])
+    log = pd.read_csv(tmp_path / "run" / "metrics.csv")
+    assert log["train_chunk_loss"].notna().all() and (log["train_chunk_loss"] > 0).all()
+    policy = Policy.from_checkpoint(tmp_path / "run" / "last.ckpt")
+    assert policy.checkpoint.model_config.chunk == 3
