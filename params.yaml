@@ -256,6 +256,8 @@ models:
     action_space: joint
     memory_steps: 0
     frames: 2
+    chunk: 1
+    chunk_decay: 0.0
   gru:
     kind: gru
     encoder:
@@ -292,6 +294,8 @@ models:
     action_space: joint
     memory_steps: 0
     frames: 2
+    chunk: 1
+    chunk_decay: 0.0
   ffn:
     kind: ffn
     encoder:
@@ -328,6 +332,8 @@ models:
     action_space: joint
     memory_steps: 0
     frames: 2
+    chunk: 1
+    chunk_decay: 0.0
   tdnn:
     kind: tdnn
     encoder:
@@ -364,6 +370,8 @@ models:
     action_space: joint
     memory_steps: 0
     frames: 2
+    chunk: 1
+    chunk_decay: 0.0
 train:
   max_epochs: 1000
   lr: 0.001
