@@ -28,4 +28,4 @@ action_space: joint     # joint (the paper: j1..j4 in rad) | tool: the tool poin
 memory_steps: 0         # lstm/gru: the recurrent state starts afresh every this many steps, in training and at run time (robomimic's RNN horizon); 0 = never (the paper)
 frames: 2               # tdnn: the frames it reads, f_{t-frames+1} ... f_t (the paper: 2, frames t-1 and t); 2 for the others
 chunk: 1                # action chunks (ACT): also predict the commands up to t+chunk; run time sends the mean of every prediction for a step (1 = the paper)
-chunk_decay: 0.0        # chunk > 1: ensemble weights exp(-chunk_decay * i), i = 0 the oldest prediction (ACT's m; 0 = a plain mean)
+chunk_decay: 0.0        # chunk > 1: ensemble weights exp(-chunk_decay * i), i = 0 the oldest prediction (ACT's m; > 0 smoother, < 0 quicker; 0 = a plain mean)

@@ -26,7 +26,7 @@ def test_one_step_chunks_leave_the_checkpoint_unchanged_and_bad_values_are_refus
     torch.manual_seed(0)
     assert build_model(cfg).chunk_head is None
     base = cfg.to_dict()
-    for extra in ({"chunk": 0}, {"chunk": 2.0}, {"chunk": True}, {"chunk": 3, "chunk_decay": -0.1}, {"chunk_decay": 0.5}):
+    for extra in ({"chunk": 0}, {"chunk": 2.0}, {"chunk": True}, {"chunk": 3, "chunk_decay": float("nan")}, {"chunk_decay": 0.5}):
         key = next(iter(extra)) if "chunk_decay" not in extra else "chunk_decay"
         with pytest.raises(ConfigError, match=rf"^models\.m\.{key}: "):
             model_config_from_mapping({**base, **extra}, key="models.m")
@@ -80,7 +80,7 @@ def _policy_and_model(tmp_path, cfg):
     return Policy.from_checkpoint(tmp_path / "p.ckpt"), model, ds, normalizer
 
 
-@pytest.mark.parametrize("decay", [0.0, 0.7])
+@pytest.mark.parametrize("decay", [0.0, 0.7, -1.5])
 def test_the_policy_sends_the_weighted_mean_of_every_prediction_made_for_the_step(tmp_path, decay):
     k = 3
     cfg = dataclasses.replace(tiny_model_config("lstm"), chunk=k, chunk_decay=decay)

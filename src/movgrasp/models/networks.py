@@ -28,6 +28,7 @@ D = state size (``hidden_dim``).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping, NamedTuple
 
@@ -99,7 +100,8 @@ class ModelConfig:
     # â_{t+1} ... â_{t+chunk}, all in the loss; at run time the command sent for a step is the
     # weighted mean of every prediction made for it (temporal ensembling). 1 = the next command only (the paper)
     chunk: int = 1
-    # The ensemble's weights exp(-chunk_decay * i), i = 0 for the oldest prediction (ACT's m); 0 = a plain mean
+    # The ensemble's weights exp(-chunk_decay * i), i = 0 for the oldest prediction (ACT's m): > 0 weighs
+    # the older predictions more (smoother), < 0 the newer ones (quicker to react); 0 = a plain mean
     chunk_decay: float = 0.0
 
     def validate(self, key: str = "model") -> None:
@@ -133,8 +135,8 @@ class ModelConfig:
             raise ConfigError(f"{key}.frames: {self.frames} applies to tdnn only (a {self.kind} reads one frame per step); set it to 2")
         if isinstance(self.chunk, bool) or not isinstance(self.chunk, int) or self.chunk < 1:
             raise ConfigError(f"{key}.chunk: {self.chunk!r} must be an integer >= 1 (1 = the next command only)")
-        if not self.chunk_decay >= 0.0:
-            raise ConfigError(f"{key}.chunk_decay: {self.chunk_decay} must be >= 0 (0 = a plain mean)")
+        if not math.isfinite(self.chunk_decay):
+            raise ConfigError(f"{key}.chunk_decay: {self.chunk_decay} must be a finite number (0 = a plain mean)")
         if self.chunk_decay != 0.0 and self.chunk == 1:
             raise ConfigError(f"{key}.chunk_decay: {self.chunk_decay} applies with {key}.chunk > 1 only; set it to 0")
         if any(int(d) < 1 for d in self.mlp_dims):
