@@ -2,41 +2,41 @@ seed: 0
 method: proposed
 model: lstm
 runs:
+  proposed-tdnn-s0:
+    method: proposed
+    model: tdnn
+    seed: 0
+  proposed-tdnn-s1:
+    method: proposed
+    model: tdnn
+    seed: 1
+  proposed-tdnn-s2:
+    method: proposed
+    model: tdnn
+    seed: 2
+  conventional-tdnn-s0:
+    method: conventional
+    model: tdnn
+    seed: 0
+  conventional-tdnn-s1:
+    method: conventional
+    model: tdnn
+    seed: 1
+  conventional-tdnn-s2:
+    method: conventional
+    model: tdnn
+    seed: 2
   proposed-lstm-s0:
     method: proposed
     model: lstm
     seed: 0
-  proposed-lstm-s1:
-    method: proposed
-    model: lstm
-    seed: 1
-  proposed-lstm-s2:
-    method: proposed
-    model: lstm
-    seed: 2
   conventional-lstm-s0:
     method: conventional
     model: lstm
     seed: 0
-  conventional-lstm-s1:
-    method: conventional
-    model: lstm
-    seed: 1
-  conventional-lstm-s2:
-    method: conventional
-    model: lstm
-    seed: 2
-  proposed-gru-s0:
-    method: proposed
-    model: gru
-    seed: 0
   proposed-ffn-s0:
     method: proposed
     model: ffn
-    seed: 0
-  proposed-tdnn-s0:
-    method: proposed
-    model: tdnn
     seed: 0
 paths:
   raw: data/raw
@@ -213,7 +213,7 @@ augment:
     - 15
   length: 140
   crop_delayed_tail: true
-  joint_timing: kept_step
+  joint_timing: after_previous_command
   fps: 10.0
   input_dir: data/raw
   output_dir: data/datasets
@@ -234,7 +234,7 @@ models:
       - 1
       kernel_size: 3
       negative_slope: 0.01
-      num_keypoints: 8
+      num_keypoints: 1
       temperature: 0.05
       feature_dim: 10
       colour: opponent
@@ -253,7 +253,7 @@ models:
       close_above: 0.7
       open_below: 0.3
     feature_velocity: 0.0
-    action_space: joint
+    action_space: tool
     memory_steps: 0
     frames: 2
     chunk: 1
@@ -272,7 +272,7 @@ models:
       - 1
       kernel_size: 3
       negative_slope: 0.01
-      num_keypoints: 8
+      num_keypoints: 1
       temperature: 0.05
       feature_dim: 10
       colour: opponent
@@ -291,7 +291,7 @@ models:
       close_above: 0.7
       open_below: 0.3
     feature_velocity: 0.0
-    action_space: joint
+    action_space: tool
     memory_steps: 0
     frames: 2
     chunk: 1
@@ -310,7 +310,7 @@ models:
       - 1
       kernel_size: 3
       negative_slope: 0.01
-      num_keypoints: 8
+      num_keypoints: 1
       temperature: 0.05
       feature_dim: 10
       colour: opponent
@@ -329,7 +329,7 @@ models:
       close_above: 0.7
       open_below: 0.3
     feature_velocity: 0.0
-    action_space: joint
+    action_space: tool
     memory_steps: 0
     frames: 2
     chunk: 1
@@ -348,7 +348,7 @@ models:
       - 1
       kernel_size: 3
       negative_slope: 0.01
-      num_keypoints: 8
+      num_keypoints: 1
       temperature: 0.05
       feature_dim: 10
       colour: opponent
@@ -367,10 +367,10 @@ models:
       close_above: 0.7
       open_below: 0.3
     feature_velocity: 0.0
-    action_space: joint
+    action_space: tool
     memory_steps: 0
-    frames: 2
-    chunk: 1
+    frames: 10
+    chunk: 5
     chunk_decay: 0.0
 train:
   max_epochs: 1000
@@ -394,7 +394,7 @@ train:
   closing_window:
   - 8
   - 2
-  object_keypoint_weight: 0.0
+  object_keypoint_weight: 1.0
   val_dataset: test
   num_workers: 0
   num_threads: 1
@@ -576,7 +576,7 @@ eval:
       trials: 2
       episode_steps: 140
       models:
-      - lstm
+      - tdnn
 replay:
   datasets:
   - proposed
@@ -619,7 +619,7 @@ report:
     - step-50-100
     - step-100-50
     - random
-    primary_model: lstm
+    primary_model: tdnn
     confidence: 0.95
     table1_task: table1
     robustness_tasks:
