@@ -337,6 +337,7 @@ stages:
       - data/raw/slow
       - conf/design/project.yaml
       - conf/train/default.yaml
+      - conf/augment/default.yaml
       - conf/models
     params:
       - report

@@ -41,7 +41,7 @@ def test_departures_are_what_composing_each_design_gives():
             assert _select(paper, key) == row["paper"], key
             assert _select(project, key) == row["project"], key
             listed.add(key)
-    for group in ("train", "models"):  # nothing else differs between the two compositions
+    for group in ("train", "augment", "models"):  # nothing else differs between the two compositions
         def leaves(d, prefix):
             for k, v in d.items():
                 yield from leaves(v, f"{prefix}.{k}") if isinstance(v, dict) else [(f"{prefix}.{k}", v)]
@@ -49,7 +49,9 @@ def test_departures_are_what_composing_each_design_gives():
         assert differing == {k for k in listed if k.startswith(group + ".")}
     assert design_departures(CONF / "design" / "paper.yaml") == []
     assert "changes nothing" in departures_markdown([], "conf/design/paper.yaml")
-    assert "| `train.pretrain.steps` | 0 | 300 |" in departures_markdown(rows, "conf/design/project.yaml")
+    text = departures_markdown(rows, "conf/design/project.yaml")
+    assert "| `train.pretrain.steps` | 0 | 300 |" in text
+    assert "| `augment.joint_timing` | kept_step | after_previous_command |" in text
 
 
 def _design(tmp_path: Path, text: str) -> Path:

@@ -187,3 +187,25 @@ def test_stage_command_line(tree, tmp_path):
     lines = failed.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("movgrasp report: error: ")
     assert "proposed-lstm-s1/trials.csv" in lines[0] and "empty" in lines[0]
+
+
+@pytest.mark.parametrize("primary, expected", [("tdnn", "lstm"), ("lstm", "lstm"), ("gru", "gru")])
+def test_the_fig5_reading_compares_the_methods_recurrent_states(primary, expected):
+    """Table I's model when it is recurrent and has both methods, else the first recurrent model that has."""
+    from movgrasp.analysis.reading import _reading_states
+
+    policies = [("proposed", "tdnn", "tdnn", 0.9), ("conventional", "tdnn", "tdnn", 0.5), ("proposed", "lstm", "lstm", 0.8),
+                ("conventional", "lstm", "lstm", 0.4), ("proposed", "gru", "gru", 0.7), ("conventional", "gru", "gru", 0.3),
+                ("proposed", "ffn", "ffn", 0.6)]
+    states = pd.DataFrame([{"method": m, "model": mo, "kind": k, "seed": 0, "silhouette_speed": 0.1, "silhouette_lane": 0.2,
+                            "probe_speed_mean": acc, "probe_lane_mean": 0.5, "chance_speed": 1 / 3, "chance_lane": 1 / 3}
+                           for m, mo, k, acc in policies])
+    cfg = report_config_from_dict({"tables": {"primary_model": primary}}, {"results": "r", "models": "m", "raw": "w",
+                                                                          "reports": "o"})
+    lines = _reading_states(states, cfg)
+    fig5 = [line for line in lines if line.startswith("Internal states")]
+    assert len(fig5) == 1 and fig5[0].startswith(f"Internal states ({expected}, mean over seeds)")
+    accuracy = {mo: acc for m, mo, _, acc in policies if m == "proposed"}
+    assert f"accuracy {accuracy[expected]:.2f} (proposed)" in fig5[0]
+    # every feed-forward policy gets its own line, Table I's tdnn rows among them
+    assert [line.split(" (")[0] for line in lines if "named layer" in line] == ["conventional-tdnn", "proposed-ffn", "proposed-tdnn"]

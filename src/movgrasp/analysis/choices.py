@@ -14,7 +14,7 @@ from typing import Any, Mapping
 from movgrasp.errors import DataFormatError
 
 #: The group default each top-level key of a design file overrides (``{name}``: a model).
-GROUP_FILES = {"train": "train/default.yaml", "models": "models/{name}.yaml"}
+GROUP_FILES = {"train": "train/default.yaml", "augment": "augment/default.yaml", "models": "models/{name}.yaml"}
 
 
 def _load(path: Path) -> Any:
@@ -44,8 +44,8 @@ def _departures(design: Any, paper: Any, key: str, path: Path) -> list[tuple[str
 def design_departures(design_file: str | Path) -> list[dict[str, Any]]:
     """Rows ``{key, paper, project}``: each value the design file sets that differs from the paper config.
 
-    The paper's value of ``train.*`` comes from ``<conf>/train/default.yaml``, of
-    ``models.<m>.*`` from ``<conf>/models/<m>.yaml`` (``<conf>`` is the folder above the
+    The paper's value of ``train.*`` comes from ``<conf>/train/default.yaml``, of ``augment.*``
+    from ``<conf>/augment/default.yaml``, of ``models.<m>.*`` from ``<conf>/models/<m>.yaml`` (``<conf>`` is the folder above the
     design file's). Rows equal across models are merged: ``models.{lstm,gru}.…``.
     """
     path = Path(design_file)

@@ -110,12 +110,18 @@ def _reading_states(states: pd.DataFrame, cfg: ReportConfig) -> list[str]:
             return "lower than"
         return "about equal to"
 
-    key_p = next((k for k in means.index if k[0] == "proposed" and k[1] == primary), None)
-    key_c = next((k for k in means.index if k[0] == "conventional" and k[1] == primary), None)
+    # The paper's Fig. 5 compares the two methods' recurrent states: Table I's model when it is
+    # recurrent, else the first recurrent model trained with both methods.
+    order = cfg.pca.recurrent_kinds
+    recurrent = sorted({(order.index(k[2]), k[1]) for k in means.index if k[2] in order})
+    both = [m for _, m in recurrent if {("proposed", m), ("conventional", m)} <= {k[:2] for k in means.index}]
+    fig5 = primary if primary in both else next(iter(both), None)
+    key_p = next((k for k in means.index if k[0] == "proposed" and k[1] == fig5), None)
+    key_c = next((k for k in means.index if k[0] == "conventional" and k[1] == fig5), None)
     if key_p and key_c:
         p, c = means.loc[key_p], means.loc[key_c]
         lines.append(
-            f"Internal states ({primary}, mean over seeds): speed is decoded across lanes with accuracy "
+            f"Internal states ({fig5}, mean over seeds): speed is decoded across lanes with accuracy "
             f"{p['probe_speed_mean']:.2f} (proposed) vs {c['probe_speed_mean']:.2f} (conventional), chance "
             f"{p['chance_speed']:.2f}; proposed is {compare(p['probe_speed_mean'], c['probe_speed_mean'])} conventional. "
             f"Silhouette by speed {p['silhouette_speed']:.2f} vs {c['silhouette_speed']:.2f}, by lane "
