@@ -1,0 +1,261 @@
+"""An ensemble of trained runs as one policy: the members' commands averaged at every control step.
+
+Every member (a checkpoint of the same method and model kind) sees the same frame and measured
+joints and keeps its own state, frame history and action chunks, exactly as it would alone. The
+command sent is the mean of the members' joint commands; when every member switches its gripper
+with hysteresis (``gripper.mode: hysteresis``), the gripper is closed while more than half of the
+members' own decisions are closed, and the mean of the others' gripper commands otherwise. The
+trials are those of the evaluation (``eval`` and ``world`` of a params file, the same trial
+seeds), run by the evaluation's own code, so each cell sits beside every member's own
+``trials.csv`` trial for trial::
+
+    python studies/ensemble.py --checkpoint models/proposed-tdnn-s0/validated.ckpt \\
+        --checkpoint models/proposed-tdnn-s1/validated.ckpt --checkpoint models/proposed-tdnn-s2/validated.ckpt \\
+        --member s0=results/proposed-tdnn-s0/trials.csv --member s1=... --member s2=... \\
+        --params params.yaml --tasks table1 --trials 10 --out ensemble
+
+Writes ``<out>/results/<method>-<model>-ensemble/`` as the evaluate stage writes a run
+(``trials.csv`` with ``seed`` -1 for the ensemble, ``metrics.json``, videos) and
+``<out>/ensemble.{csv,md,png}``: per Table I (condition, taught / untaught) cell, the ensemble's
+successes beside each ``--member``'s on the same trial seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import hashlib
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from movgrasp.vocabulary import CONDITIONS, FAILURE_LABELS
+
+ENSEMBLE_SEED = -1  # the ``seed`` column of the ensemble's rows: no one training seed
+
+
+def combine(commands: np.ndarray, closed: np.ndarray | None) -> np.ndarray:
+    """The ensemble's command from the members' real-unit commands [M, (B,) J].
+
+    ``closed`` None: the mean of every entry. Otherwise the members' gripper decisions [M, (B,)]
+    (True = closed): the arm's entries are the mean, the gripper's is a closed member's command
+    where more than half of the members are closed, and an open member's command elsewhere.
+    """
+    commands = np.asarray(commands, dtype=np.float32)
+    out = commands.mean(axis=0, dtype=np.float32)
+    if closed is not None:
+        closed = np.asarray(closed, dtype=bool)
+        majority = 2 * closed.sum(axis=0) > closed.shape[0]
+        grip = commands[..., -1]
+        shut = np.where(closed, grip, np.inf).min(axis=0)  # every member's closed value is its bound
+        opened = np.where(closed, -np.inf, grip).max(axis=0)
+        out[..., -1] = np.where(majority, shut, opened)
+    return out
+
+
+def _identity(policy: Any) -> dict[str, Any]:
+    """What every member must share: the model kind, the method, the camera, the joints and the action space."""
+    return {"model": policy.name, "method": policy.method, "image_shape": tuple(policy.image_shape),
+            "joint_dim": policy.joint_dim, "action_space": policy.checkpoint.model_config.action_space}
+
+
+class EnsemblePolicy:
+    """Several checkpoints of one method and model kind stepped together (see the module docstring)."""
+
+    def __init__(self, checkpoints: Sequence[str | Path]) -> None:
+        from movgrasp.models import Policy
+
+        if len(checkpoints) < 2:
+            raise ValueError(f"--checkpoint: an ensemble needs at least two members, got {len(checkpoints)}")
+        self.members = [Policy.from_checkpoint(p) for p in checkpoints]
+        first = _identity(self.members[0])
+        for path, m in zip(checkpoints, self.members):
+            for key, got in _identity(m).items():
+                if got != first[key]:
+                    raise ValueError(f"--checkpoint {path}: {key} {got!r}, the first member's is {first[key]!r}")
+        self._vote = all(m.checkpoint.model_config.gripper.mode == "hysteresis" for m in self.members)
+        self._shut = [np.float32(m.checkpoint.normalizer.lower[-1]) for m in self.members]
+
+    name = property(lambda self: self.members[0].name)
+    method = property(lambda self: self.members[0].method)
+    image_shape = property(lambda self: self.members[0].image_shape)
+    joint_dim = property(lambda self: self.members[0].joint_dim)
+
+    def reset(self, batch_size: int = 1) -> None:
+        for m in self.members:
+            m.reset(batch_size)
+
+    def step(self, image: np.ndarray, joints: np.ndarray) -> np.ndarray:
+        commands = np.stack([m.step(image, joints) for m in self.members])  # [M, (B,) J]
+        closed = None
+        if self._vote:  # a hysteresis member sends exactly its closed value while closed
+            closed = np.stack([c[..., -1] == shut for c, shut in zip(commands, self._shut)])
+        return combine(commands, closed)
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def evaluate_ensemble(checkpoints: Sequence[Path], params: dict[str, Any], out: Path, tasks: Sequence[str] = (),
+                      trials: int = 0, workers: int | None = None, progress: Any = None) -> Any:
+    """Run the evaluation's trials (``params``' eval and world) with the ensemble; returns the EvalResult."""
+    from movgrasp.rollout.eval_config import RunInfo, eval_config_from_mapping
+    from movgrasp.rollout.evaluation import evaluate_policy
+    from movgrasp.rollout.grid import for_model
+    from movgrasp.world import WorldConfig
+
+    for path in checkpoints:
+        if not Path(path).is_file():
+            raise ValueError(f"--checkpoint {path}: no such file")
+    policy = EnsemblePolicy(checkpoints)
+    raw = dict(params.get("eval") or {})
+    raw.pop("checkpoint", None)
+    if tasks:
+        unknown = [t for t in tasks if t not in (raw.get("tasks") or {})]
+        if unknown:
+            raise ValueError(f"--tasks: {', '.join(unknown)} not among eval.tasks ({', '.join(raw.get('tasks') or {})})")
+        raw["run_tasks"] = list(tasks)
+    if trials:
+        raw["tasks"] = {name: {**task, "trials": trials} for name, task in raw["tasks"].items()}
+    if workers is not None:
+        raw["workers"] = workers
+    world = WorldConfig.from_dict(params.get("world") or {})
+    cfg = eval_config_from_mapping(raw, world=world)
+    cfg = dataclasses.replace(cfg, grid=for_model(cfg.grid, policy.name, list(params.get("models") or {}) or None))
+    run = RunInfo(method=policy.method, model=policy.name, seed=ENSEMBLE_SEED)
+    folder = out / "results" / f"{policy.method}-{policy.name}-ensemble"
+    return evaluate_policy(
+        None, folder, cfg, world, run, progress=progress,
+        policy_factory=functools.partial(EnsemblePolicy, tuple(str(p) for p in checkpoints)),
+        fingerprint_extra={"members": [_sha256(Path(p)) for p in checkpoints]},
+    )
+
+
+def compare(ensemble: pd.DataFrame, members: Sequence[tuple[str, pd.DataFrame]], task: str = "table1") -> pd.DataFrame:
+    """Successes per (condition, positions) cell: the ensemble's, and each member's on the same trial seeds."""
+    keys = ["task", "condition", "lane", "trial", "trial_seed"]
+    base = ensemble[ensemble.task == task][keys + ["positions", "success", "failure"]]
+    if base.empty:
+        raise ValueError(f"the ensemble ran no {task} trials")
+    table = base.groupby(["condition", "positions"]).agg(trials=("success", "size"), ensemble=("success", "sum"))
+    for label, d in members:
+        d = d[d.task == task][keys + ["success"]]
+        joined = base[keys].merge(d, on=keys, how="left")
+        if joined.success.isna().any():
+            missing = joined[joined.success.isna()].iloc[0]
+            raise ValueError(f"--member {label}: no trial {missing.condition} lane {missing.lane} trial {missing.trial} "
+                             f"(trial seed {missing.trial_seed}) of the ensemble's")
+        table[label] = joined.assign(condition=base.condition.values, positions=base.positions.values) \
+            .groupby(["condition", "positions"]).success.sum().astype(int)
+    order = {c: i for i, c in enumerate(CONDITIONS)}
+    table = table.reset_index()
+    table = table.sort_values(["condition", "positions"], key=lambda c: c.map(order) if c.name == "condition" else c,
+                              kind="stable").reset_index(drop=True)
+    return table
+
+
+def markdown(table: pd.DataFrame, labels: Sequence[str], failures: dict[str, int]) -> str:
+    head = "| condition | positions | trials | ensemble | " + " | ".join(labels) + " |"
+    lines = [head, "|---|---|---:|---:|" + "---:|" * len(labels)]
+    for r in table.itertuples(index=False):
+        d = r._asdict()
+        lines.append(f"| {r.condition} | {r.positions} | {r.trials} | {r.ensemble} | "
+                     + " | ".join(str(d[label]) for label in labels) + " |")
+    total = {label: int(table[label].sum()) for label in ["ensemble", *labels]}
+    lines.append(f"| all | | {int(table.trials.sum())} | " + " | ".join(str(total[k]) for k in total) + " |")
+    shown = ", ".join(f"{k} {v}" for k, v in failures.items() if v)
+    return "\n".join(lines) + f"\n\nThe ensemble's failures: {shown or 'none'}.\n"
+
+
+def draw(table: pd.DataFrame, labels: Sequence[str], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cells = [f"{c}\n{p}" for c, p in zip(table.condition, table.positions)]
+    x = np.arange(len(cells))
+    series = [*labels, "ensemble"]
+    width = 0.8 / len(series)
+    fig, ax = plt.subplots(figsize=(max(8.0, 0.75 * len(cells)), 3.8))
+    greys = plt.cm.Greys(np.linspace(0.35, 0.7, max(len(labels), 1)))
+    for k, label in enumerate(series):
+        rate = 100 * table[label] / table.trials
+        colour = "tab:red" if label == "ensemble" else greys[k]
+        ax.bar(x + (k - (len(series) - 1) / 2) * width, rate, width,
+               label=f"{label} ({int(table[label].sum())}/{int(table.trials.sum())})", color=colour)
+    ax.set_xticks(x, cells, fontsize=7)
+    ax.set_ylabel("success [%]")
+    ax.set_ylim(0, 105)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=7, loc="lower left", ncol=len(series))
+    ax.set_title("Table I cells: the ensemble beside its members, on the same trial seeds")
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    from tqdm import tqdm
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--checkpoint", action="append", type=Path, default=[], help="a member's checkpoint (repeat)")
+    ap.add_argument("--member", action="append", default=[], metavar="LABEL=TRIALS_CSV",
+                    help="a member's own trials.csv to set beside the ensemble's (repeat)")
+    ap.add_argument("--params", type=Path, default=Path("params.yaml"), help="the composed params (eval, world, models)")
+    ap.add_argument("--tasks", nargs="*", default=["table1"], help="eval.tasks to run (default: table1)")
+    ap.add_argument("--trials", type=int, default=0, help="trials per cell (0: the params' own)")
+    ap.add_argument("--workers", type=int, default=None, help="worker processes (default: the params' eval.workers)")
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args(argv)
+    bars: list[Any] = []
+
+    def progress(n: int) -> None:
+        if not bars:
+            bars.append(tqdm(desc="ensemble", unit="trial", file=sys.stderr, dynamic_ncols=True))
+        bars[0].update(n)
+
+    try:
+        if args.trials < 0:
+            raise ValueError(f"--trials {args.trials}: must be 0 or more")
+        try:
+            params = yaml.safe_load(args.params.read_text())
+        except (OSError, yaml.YAMLError) as err:
+            raise ValueError(f"--params {args.params}: {err}") from None
+        if not isinstance(params, dict) or not isinstance(params.get("eval"), dict):
+            raise ValueError(f"--params {args.params}: no eval mapping")
+        members = []
+        for item in args.member:
+            label, sep, csv = item.partition("=")
+            if not sep or not label or not Path(csv).is_file():
+                raise ValueError(f"--member {item!r}: expected LABEL=TRIALS_CSV of an existing file")
+            members.append((label, pd.read_csv(csv, keep_default_na=False)))
+        result = evaluate_ensemble(args.checkpoint, params, args.out, args.tasks, args.trials, args.workers, progress)
+        ensemble = pd.read_csv(result.out_dir / "trials.csv", keep_default_na=False)
+        table = compare(ensemble, members)
+    except ValueError as err:
+        raise SystemExit(f"ensemble: {err}") from None
+    finally:
+        for bar in bars:
+            bar.close()
+    labels = [label for label, _ in members]
+    failed = ensemble[(ensemble.task == "table1") & (ensemble.success == 0)]
+    failures = {f: int((failed.failure == f).sum()) for f in FAILURE_LABELS}
+    table.to_csv(args.out / "ensemble.csv", index=False)
+    (args.out / "ensemble.md").write_text(markdown(table, labels, failures))
+    draw(table, labels, args.out / "ensemble.png")
+    print(f"ensemble: {int(table.ensemble.sum())}/{int(table.trials.sum())} Table I trials -> {args.out}")
+
+
+if __name__ == "__main__":
+    main()
