@@ -107,11 +107,14 @@ def _sha256(path: Path) -> str:
 
 
 def evaluate_ensemble(checkpoints: Sequence[Path], params: dict[str, Any], out: Path, tasks: Sequence[str] = (),
-                      trials: int = 0, workers: int | None = None, progress: Any = None) -> Any:
-    """Run the evaluation's trials (``params``' eval and world) with the ensemble; returns the EvalResult."""
+                      trials: int = 0, workers: int | None = None, progress_for: Any = None) -> Any:
+    """Run the evaluation's trials (``params``' eval and world) with the ensemble; returns the EvalResult.
+
+    ``progress_for(total)``, given the number of trials, returns the evaluation's ``progress`` callback.
+    """
     from movgrasp.rollout.eval_config import RunInfo, eval_config_from_mapping
     from movgrasp.rollout.evaluation import evaluate_policy
-    from movgrasp.rollout.grid import for_model
+    from movgrasp.rollout.grid import build_trials, for_model
     from movgrasp.world import WorldConfig
 
     for path in checkpoints:
@@ -134,6 +137,7 @@ def evaluate_ensemble(checkpoints: Sequence[Path], params: dict[str, Any], out: 
     cfg = dataclasses.replace(cfg, grid=for_model(cfg.grid, policy.name, list(params.get("models") or {}) or None))
     run = RunInfo(method=policy.method, model=policy.name, seed=ENSEMBLE_SEED)
     folder = out / "results" / f"{policy.method}-{policy.name}-ensemble"
+    progress = progress_for(len(build_trials(cfg.grid))) if progress_for else None
     return evaluate_policy(
         None, folder, cfg, world, run, progress=progress,
         policy_factory=functools.partial(EnsemblePolicy, tuple(str(p) for p in checkpoints)),
@@ -220,10 +224,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = ap.parse_args(argv)
     bars: list[Any] = []
 
-    def progress(n: int) -> None:
-        if not bars:
-            bars.append(tqdm(desc="ensemble", unit="trial", file=sys.stderr, dynamic_ncols=True))
-        bars[0].update(n)
+    def progress_for(total: int) -> Any:
+        def progress(n: int) -> None:  # the bar appears once the inputs are checked
+            if not bars:
+                bars.append(tqdm(total=total, desc="ensemble", unit="trial", file=sys.stderr, dynamic_ncols=True))
+            bars[0].update(n)
+        return progress
 
     try:
         if args.trials < 0:
@@ -240,7 +246,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             if not sep or not label or not Path(csv).is_file():
                 raise ValueError(f"--member {item!r}: expected LABEL=TRIALS_CSV of an existing file")
             members.append((label, pd.read_csv(csv, keep_default_na=False)))
-        result = evaluate_ensemble(args.checkpoint, params, args.out, args.tasks, args.trials, args.workers, progress)
+        result = evaluate_ensemble(args.checkpoint, params, args.out, args.tasks, args.trials, args.workers, progress_for)
         ensemble = pd.read_csv(result.out_dir / "trials.csv", keep_default_na=False)
         table = compare(ensemble, members)
     except ValueError as err:
