@@ -191,7 +191,7 @@ def draw(table: pd.DataFrame, labels: Sequence[str], path: Path) -> None:
     x = np.arange(len(cells))
     series = [*labels, "ensemble"]
     width = 0.8 / len(series)
-    fig, ax = plt.subplots(figsize=(max(8.0, 0.75 * len(cells)), 3.8))
+    fig, ax = plt.subplots(figsize=(max(8.0, 0.75 * len(cells)), 4.4))
     greys = plt.cm.Greys(np.linspace(0.35, 0.7, max(len(labels), 1)))
     for k, label in enumerate(series):
         rate = 100 * table[label] / table.trials
@@ -201,8 +201,9 @@ def draw(table: pd.DataFrame, labels: Sequence[str], path: Path) -> None:
     ax.set_xticks(x, cells, fontsize=7)
     ax.set_ylabel("success [%]")
     ax.set_ylim(0, 105)
+    ax.axhline(95, color="tab:red", lw=0.8, ls="--", alpha=0.6)  # the closed-loop goal per cell
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=7, loc="lower left", ncol=len(series))
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=len(series), frameon=False)
     ax.set_title("Table I cells: the ensemble beside its members, on the same trial seeds")
     fig.tight_layout()
     fig.savefig(path, dpi=150)
