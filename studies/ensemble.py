@@ -99,11 +99,8 @@ class EnsemblePolicy:
 
 
 def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
     with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def evaluate_ensemble(checkpoints: Sequence[Path], params: dict[str, Any], out: Path, tasks: Sequence[str] = (),
@@ -171,10 +168,9 @@ def compare(ensemble: pd.DataFrame, members: Sequence[tuple[str, pd.DataFrame]],
 def markdown(table: pd.DataFrame, labels: Sequence[str], failures: dict[str, int]) -> str:
     head = "| condition | positions | trials | ensemble | " + " | ".join(labels) + " |"
     lines = [head, "|---|---|---:|---:|" + "---:|" * len(labels)]
-    for r in table.itertuples(index=False):
-        d = r._asdict()
-        lines.append(f"| {r.condition} | {r.positions} | {r.trials} | {r.ensemble} | "
-                     + " | ".join(str(d[label]) for label in labels) + " |")
+    for r in table.to_dict("records"):  # labels need not be identifiers
+        lines.append(f"| {r['condition']} | {r['positions']} | {r['trials']} | {r['ensemble']} | "
+                     + " | ".join(str(r[label]) for label in labels) + " |")
     total = {label: int(table[label].sum()) for label in ["ensemble", *labels]}
     lines.append(f"| all | | {int(table.trials.sum())} | " + " | ".join(str(total[k]) for k in total) + " |")
     shown = ", ".join(f"{k} {v}" for k, v in failures.items() if v)

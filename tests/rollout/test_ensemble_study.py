@@ -121,6 +121,9 @@ def test_a_member_that_lacks_a_trial_is_refused():
     member = ensemble.iloc[:1].assign(success=0)
     with pytest.raises(ValueError, match=r"^--member m: no trial fixed-50 lane D trial 0 \(trial seed 2\)"):
         study.compare(ensemble, [("m", member)])
-    table = study.compare(ensemble, [("m", pd.concat([member, ensemble.iloc[1:]]))])
-    assert table[["condition", "positions", "trials", "ensemble", "m"]].values.tolist() == [
+    table = study.compare(ensemble, [("up-s0", pd.concat([member, ensemble.iloc[1:]]))])
+    assert table[["condition", "positions", "trials", "ensemble", "up-s0"]].values.tolist() == [
         ["fixed-50", "taught", 1, 1, 0], ["fixed-50", "untaught", 1, 0, 0]]
+    text = study.markdown(table, ["up-s0"], {"late": 1, "knocked": 0})
+    assert "| fixed-50 | untaught | 1 | 0 | 0 |" in text and "| all | | 2 | 1 | 0 |" in text
+    assert text.endswith("The ensemble's failures: late 1.\n")
