@@ -37,6 +37,7 @@ import yaml
 from movgrasp.vocabulary import CONDITIONS, FAILURE_LABELS
 
 ENSEMBLE_SEED = -1  # the ``seed`` column of the ensemble's rows: no one training seed
+KEYS = ["task", "condition", "lane", "trial", "trial_seed"]  # one trial, in every run's trials.csv
 
 
 def combine(commands: np.ndarray, closed: np.ndarray | None) -> np.ndarray:
@@ -104,10 +105,13 @@ def _sha256(path: Path) -> str:
 
 
 def evaluate_ensemble(checkpoints: Sequence[Path], params: dict[str, Any], out: Path, tasks: Sequence[str] = (),
-                      trials: int = 0, workers: int | None = None, progress_for: Any = None) -> Any:
+                      trials: int = 0, workers: int | None = None, progress_for: Any = None,
+                      members: Sequence[tuple[str, pd.DataFrame]] = ()) -> Any:
     """Run the evaluation's trials (``params``' eval and world) with the ensemble; returns the EvalResult.
 
     ``progress_for(total)``, given the number of trials, returns the evaluation's ``progress`` callback.
+    Each of ``members`` (label, its trials.csv) must hold every Table I trial the ensemble will run,
+    checked before any trial runs.
     """
     from movgrasp.rollout.eval_config import RunInfo, eval_config_from_mapping
     from movgrasp.rollout.evaluation import evaluate_policy
@@ -134,7 +138,12 @@ def evaluate_ensemble(checkpoints: Sequence[Path], params: dict[str, Any], out: 
     cfg = dataclasses.replace(cfg, grid=for_model(cfg.grid, policy.name, list(params.get("models") or {}) or None))
     run = RunInfo(method=policy.method, model=policy.name, seed=ENSEMBLE_SEED)
     folder = out / "results" / f"{policy.method}-{policy.name}-ensemble"
-    progress = progress_for(len(build_trials(cfg.grid))) if progress_for else None
+    grid = build_trials(cfg.grid)
+    table1 = pd.DataFrame([(t.task, t.condition, t.lane, t.trial, t.trial_seed) for t in grid if t.task == "table1"],
+                          columns=KEYS)
+    for label, d in members:
+        _covers(label, table1, d)
+    progress = progress_for(len(grid)) if progress_for else None
     return evaluate_policy(
         None, folder, cfg, world, run, progress=progress,
         policy_factory=functools.partial(EnsemblePolicy, tuple(str(p) for p in checkpoints)),
@@ -142,21 +151,25 @@ def evaluate_ensemble(checkpoints: Sequence[Path], params: dict[str, Any], out: 
     )
 
 
+def _covers(label: str, trials: pd.DataFrame, member: pd.DataFrame) -> pd.DataFrame:
+    """``member``'s rows for ``trials`` (columns :data:`KEYS`), in their order; ValueError naming a missing one."""
+    joined = trials[KEYS].merge(member[member.task.isin(trials.task.unique())][KEYS + ["success"]], on=KEYS, how="left")
+    if joined.success.isna().any():
+        missing = joined[joined.success.isna()].iloc[0]
+        raise ValueError(f"--member {label}: no trial {missing.condition} lane {missing.lane} trial {missing.trial} "
+                         f"(trial seed {missing.trial_seed}) of the ensemble's")
+    return joined
+
+
 def compare(ensemble: pd.DataFrame, members: Sequence[tuple[str, pd.DataFrame]], task: str = "table1") -> pd.DataFrame:
     """Successes per (condition, positions) cell: the ensemble's, and each member's on the same trial seeds."""
-    keys = ["task", "condition", "lane", "trial", "trial_seed"]
-    base = ensemble[ensemble.task == task][keys + ["positions", "success", "failure"]]
+    base = ensemble[ensemble.task == task][KEYS + ["positions", "success", "failure"]].reset_index(drop=True)
     if base.empty:
         raise ValueError(f"the ensemble ran no {task} trials")
     table = base.groupby(["condition", "positions"]).agg(trials=("success", "size"), ensemble=("success", "sum"))
     for label, d in members:
-        d = d[d.task == task][keys + ["success"]]
-        joined = base[keys].merge(d, on=keys, how="left")
-        if joined.success.isna().any():
-            missing = joined[joined.success.isna()].iloc[0]
-            raise ValueError(f"--member {label}: no trial {missing.condition} lane {missing.lane} trial {missing.trial} "
-                             f"(trial seed {missing.trial_seed}) of the ensemble's")
-        table[label] = joined.assign(condition=base.condition.values, positions=base.positions.values) \
+        joined = _covers(label, base, d)
+        table[label] = joined.assign(positions=base.positions.values) \
             .groupby(["condition", "positions"]).success.sum().astype(int)
     order = {c: i for i, c in enumerate(CONDITIONS)}
     table = table.reset_index()
@@ -243,7 +256,10 @@ def main(argv: Sequence[str] | None = None) -> None:
             if not sep or not label or not Path(csv).is_file():
                 raise ValueError(f"--member {item!r}: expected LABEL=TRIALS_CSV of an existing file")
             members.append((label, pd.read_csv(csv, keep_default_na=False)))
-        result = evaluate_ensemble(args.checkpoint, params, args.out, args.tasks, args.trials, args.workers, progress_for)
+        if "table1" not in args.tasks:
+            raise ValueError(f"--tasks {' '.join(args.tasks)}: the comparison is of Table I cells; include table1")
+        result = evaluate_ensemble(args.checkpoint, params, args.out, args.tasks, args.trials, args.workers, progress_for,
+                                   members)
         ensemble = pd.read_csv(result.out_dir / "trials.csv", keep_default_na=False)
         table = compare(ensemble, members)
     except ValueError as err:

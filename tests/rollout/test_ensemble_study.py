@@ -127,3 +127,19 @@ def test_a_member_that_lacks_a_trial_is_refused():
     text = study.markdown(table, ["up-s0"], {"late": 1, "knocked": 0})
     assert "| fixed-50 | untaught | 1 | 0 | 0 |" in text and "| all | | 2 | 1 | 0 |" in text
     assert text.endswith("The ensemble's failures: late 1.\n")
+
+
+def test_a_member_without_the_ensembles_trials_is_refused_before_any_trial_runs(tmp_path, conf):
+    paths = [_checkpoint(tmp_path / f"m{k}.ckpt", seed=k) for k in range(2)]
+    conf = dict(conf, workers=0, record_images=False)
+    conf["tasks"] = dict(conf["tasks"], table1=dict(conf["tasks"]["table1"], conditions=["fixed-50"], lanes=["C", "D"]))
+    member = tmp_path / "member.csv"
+    pd.DataFrame({"task": ["table1"], "condition": ["fixed-50"], "lane": ["C"], "trial": [0], "trial_seed": [0],
+                  "success": [1]}).to_csv(member, index=False)
+    args = ["--checkpoint", str(paths[0]), "--checkpoint", str(paths[1]), "--params", str(_params(tmp_path / "p.yaml", conf)),
+            "--trials", "1", "--member", f"m={member}", "--out", str(tmp_path / "out")]
+    with pytest.raises(SystemExit, match=r"^ensemble: --member m: no trial fixed-50 lane C trial 0 \(trial seed \d+\)"):
+        study.main(args)
+    with pytest.raises(SystemExit, match=r"^ensemble: --tasks disturbance: the comparison is of Table I cells"):
+        study.main([*args[:-2], "--tasks", "disturbance", "--out", str(tmp_path / "out")])
+    assert not (tmp_path / "out").exists()
