@@ -260,6 +260,68 @@ stages:
         - results/${key}/metrics.json:
             cache: false
 
+  ensemble:
+    # Runs of one method and model stepped together as one policy (conf/experiment/paper.yaml:
+    # ensembles), on the validation trials and on Table I's: results/ensembles/<name>/. The
+    # report's selection chooses among the seeds and the ensemble by validation successes.
+    foreach: ${ensembles}
+    do:
+      cmd: python -m movgrasp.ensemble ${hydra} ensemble=${key}
+      deps:
+        - src/movgrasp/ensemble.py
+        - src/movgrasp/seed_ensemble
+        - src/movgrasp/validate.py
+        - src/movgrasp/evaluate.py
+        - src/movgrasp/__init__.py
+        - src/movgrasp/stage.py
+        - src/movgrasp/errors.py
+        - src/movgrasp/configs.py
+        - src/movgrasp/io.py
+        - src/movgrasp/vocabulary.py
+        - src/movgrasp/extras.py
+        - src/movgrasp/rollout
+        - src/movgrasp/analysis/__init__.py
+        - src/movgrasp/analysis/attention.py
+        - src/movgrasp/analysis/rerun.py
+        - src/movgrasp/world/__init__.py
+        - src/movgrasp/world/config.py
+        - src/movgrasp/world/env.py
+        - src/movgrasp/robot/kinematics.py
+        - src/movgrasp/world/objects.py
+        - src/movgrasp/world/profiles.py
+        - src/movgrasp/world/assets
+        - src/movgrasp/models
+        - src/movgrasp/data
+        - src/movgrasp/teleop/__init__.py
+        - src/movgrasp/teleop/ideal.py
+        - src/movgrasp/teleop/operator.py
+        - src/movgrasp/robot/__init__.py
+        - src/movgrasp/robot/base.py
+        - src/movgrasp/robot/mujoco_robot.py
+        - src/movgrasp/robot/camera.py
+        - src/movgrasp/robot/hardware.py
+        - src/movgrasp/robot/hardware_env.py
+        - src/movgrasp/robot/realtime.py
+        - src/movgrasp/robot/dynamixel/__init__.py
+        - src/movgrasp/robot/dynamixel/bus.py
+        - src/movgrasp/robot/dynamixel/calibration.py
+        - src/movgrasp/robot/dynamixel/follower.py
+        - src/movgrasp/robot/dynamixel/leader.py
+        - src/movgrasp/robot/dynamixel/tables.py
+        - models/${item[0]}/validated.ckpt   # three members (tests/pipeline/test_dvc_deps.py checks params.yaml's)
+        - models/${item[1]}/validated.ckpt
+        - models/${item[2]}/validated.ckpt
+      params:
+        - eval
+        - world
+        - validation
+        - ensembles.${key}
+        - runs.${item[0]}
+        - runs.${item[1]}
+        - runs.${item[2]}
+      outs:
+        - results/ensembles/${key}
+
   ceiling:
     # The ideal controller over the generalisation grid: where the twin itself stops being graspable.
     cmd: python -m movgrasp.ceiling ${hydra}

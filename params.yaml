@@ -38,11 +38,22 @@ runs:
     method: proposed
     model: ffn
     seed: 0
+ensembles:
+  proposed-tdnn:
+  - proposed-tdnn-s0
+  - proposed-tdnn-s1
+  - proposed-tdnn-s2
+  conventional-tdnn:
+  - conventional-tdnn-s0
+  - conventional-tdnn-s1
+  - conventional-tdnn-s2
+ensemble: null
 paths:
   raw: data/raw
   datasets: data/datasets
   models: models
   results: results
+  ensembles: results/ensembles
   reports: reports
 world:
   roller_radius_m: 0.02

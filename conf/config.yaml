@@ -31,6 +31,10 @@ model: lstm         # a key of `models`
 # Every policy the pipeline trains and evaluates: name -> {method, model, seed}.
 # Set by the experiment; DVC's foreach stages iterate over it.
 runs: {}
+# Runs of one method and model stepped together as one policy (the `ensemble` stage,
+# movgrasp.seed_ensemble): name -> [run names of `runs`]. Set by the experiment.
+ensembles: {}
+ensemble: null      # the key of `ensembles` a single `ensemble` invocation works on (DVC's foreach sets it)
 # Where stages read and write. In a Hydra multirun each job writes its outputs under
 # its own sweep folder instead (see movgrasp.stage.output_root).
 paths:
@@ -38,6 +42,7 @@ paths:
   datasets: data/datasets
   models: models
   results: results
+  ensembles: ${.results}/ensembles   # the ensemble stage's: <name>/validation/, <name>/table1/
   reports: reports
 
 hydra:

@@ -1,12 +1,9 @@
-"""An ensemble of trained runs as one policy: the members' commands averaged at every control step.
+"""Any checkpoints as one seed ensemble, cell for cell beside each member's own trials.
 
-Every member (a checkpoint of the same method and model kind) sees the same frame and measured
-joints and keeps its own state, frame history and action chunks, exactly as it would alone. The
-command sent is the mean of the members' joint commands; when every member switches its gripper
-with hysteresis (``gripper.mode: hysteresis``), the gripper is closed while more than half of the
-members' own decisions are closed, and the mean of the others' gripper commands otherwise. The
-trials are those of the evaluation (``eval`` and ``world`` of a params file, the same trial
-seeds), run by the evaluation's own code, so each cell sits beside every member's own
+The pipeline's ``ensemble`` stage steps the validated seeds of each Table I row together
+(:mod:`movgrasp.seed_ensemble`); this study does the same for any checkpoints of one method and
+model kind (other seeds, other studies' runs, more or fewer members), on the trials of a params
+file's ``eval`` and ``world`` (the same trial seeds), so each cell sits beside every member's own
 ``trials.csv`` trial for trial::
 
     python studies/ensemble.py --checkpoint models/proposed-tdnn-s0/validated.ckpt \\
@@ -24,8 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import functools
-import hashlib
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -34,74 +29,10 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from movgrasp.seed_ensemble import EnsemblePolicy, evaluate_ensemble as run_ensemble
 from movgrasp.vocabulary import CONDITIONS, FAILURE_LABELS
 
-ENSEMBLE_SEED = -1  # the ``seed`` column of the ensemble's rows: no one training seed
 KEYS = ["task", "condition", "lane", "trial", "trial_seed"]  # one trial, in every run's trials.csv
-
-
-def combine(commands: np.ndarray, closed: np.ndarray | None) -> np.ndarray:
-    """The ensemble's command from the members' real-unit commands [M, (B,) J].
-
-    ``closed`` None: the mean of every entry. Otherwise the members' gripper decisions [M, (B,)]
-    (True = closed): the arm's entries are the mean, the gripper's is a closed member's command
-    where more than half of the members are closed, and an open member's command elsewhere.
-    """
-    commands = np.asarray(commands, dtype=np.float32)
-    out = commands.mean(axis=0, dtype=np.float32)
-    if closed is not None:
-        closed = np.asarray(closed, dtype=bool)
-        majority = 2 * closed.sum(axis=0) > closed.shape[0]
-        grip = commands[..., -1]
-        shut = np.where(closed, grip, np.inf).min(axis=0)  # every member's closed value is its bound
-        opened = np.where(closed, -np.inf, grip).max(axis=0)
-        out[..., -1] = np.where(majority, shut, opened)
-    return out
-
-
-def _identity(policy: Any) -> dict[str, Any]:
-    """What every member must share: the model kind, the method, the camera, the joints and the action space."""
-    return {"model": policy.name, "method": policy.method, "image_shape": tuple(policy.image_shape),
-            "joint_dim": policy.joint_dim, "action_space": policy.checkpoint.model_config.action_space}
-
-
-class EnsemblePolicy:
-    """Several checkpoints of one method and model kind stepped together (see the module docstring)."""
-
-    def __init__(self, checkpoints: Sequence[str | Path]) -> None:
-        from movgrasp.models import Policy
-
-        if len(checkpoints) < 2:
-            raise ValueError(f"--checkpoint: an ensemble needs at least two members, got {len(checkpoints)}")
-        self.members = [Policy.from_checkpoint(p) for p in checkpoints]
-        first = _identity(self.members[0])
-        for path, m in zip(checkpoints, self.members):
-            for key, got in _identity(m).items():
-                if got != first[key]:
-                    raise ValueError(f"--checkpoint {path}: {key} {got!r}, the first member's is {first[key]!r}")
-        self._vote = all(m.checkpoint.model_config.gripper.mode == "hysteresis" for m in self.members)
-        self._shut = [np.float32(m.checkpoint.normalizer.lower[-1]) for m in self.members]
-
-    name = property(lambda self: self.members[0].name)
-    method = property(lambda self: self.members[0].method)
-    image_shape = property(lambda self: self.members[0].image_shape)
-    joint_dim = property(lambda self: self.members[0].joint_dim)
-
-    def reset(self, batch_size: int = 1) -> None:
-        for m in self.members:
-            m.reset(batch_size)
-
-    def step(self, image: np.ndarray, joints: np.ndarray) -> np.ndarray:
-        commands = np.stack([m.step(image, joints) for m in self.members])  # [M, (B,) J]
-        closed = None
-        if self._vote:  # a hysteresis member sends exactly its closed value while closed
-            closed = np.stack([c[..., -1] == shut for c, shut in zip(commands, self._shut)])
-        return combine(commands, closed)
-
-
-def _sha256(path: Path) -> str:
-    with open(path, "rb") as f:
-        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def evaluate_ensemble(checkpoints: Sequence[Path], params: dict[str, Any], out: Path, tasks: Sequence[str] = (),
@@ -113,8 +44,7 @@ def evaluate_ensemble(checkpoints: Sequence[Path], params: dict[str, Any], out: 
     Each of ``members`` (label, its trials.csv) must hold every Table I trial the ensemble will run,
     checked before any trial runs.
     """
-    from movgrasp.rollout.eval_config import RunInfo, eval_config_from_mapping
-    from movgrasp.rollout.evaluation import evaluate_policy
+    from movgrasp.rollout.eval_config import eval_config_from_mapping
     from movgrasp.rollout.grid import build_trials, for_model
     from movgrasp.world import WorldConfig
 
@@ -136,7 +66,6 @@ def evaluate_ensemble(checkpoints: Sequence[Path], params: dict[str, Any], out: 
     world = WorldConfig.from_dict(params.get("world") or {})
     cfg = eval_config_from_mapping(raw, world=world)
     cfg = dataclasses.replace(cfg, grid=for_model(cfg.grid, policy.name, list(params.get("models") or {}) or None))
-    run = RunInfo(method=policy.method, model=policy.name, seed=ENSEMBLE_SEED)
     folder = out / "results" / f"{policy.method}-{policy.name}-ensemble"
     grid = build_trials(cfg.grid)
     table1 = pd.DataFrame([(t.task, t.condition, t.lane, t.trial, t.trial_seed) for t in grid if t.task == "table1"],
@@ -144,11 +73,7 @@ def evaluate_ensemble(checkpoints: Sequence[Path], params: dict[str, Any], out: 
     for label, d in members:
         _covers(label, table1, d)
     progress = progress_for(len(grid)) if progress_for else None
-    return evaluate_policy(
-        None, folder, cfg, world, run, progress=progress,
-        policy_factory=functools.partial(EnsemblePolicy, tuple(str(p) for p in checkpoints)),
-        fingerprint_extra={"members": [_sha256(Path(p)) for p in checkpoints]},
-    )
+    return run_ensemble(checkpoints, folder, cfg, world, progress=progress)
 
 
 def _covers(label: str, trials: pd.DataFrame, member: pd.DataFrame) -> pd.DataFrame:
@@ -255,6 +180,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             label, sep, csv = item.partition("=")
             if not sep or not label or not Path(csv).is_file():
                 raise ValueError(f"--member {item!r}: expected LABEL=TRIALS_CSV of an existing file")
+            if label in ["ensemble", *(m for m, _ in members)]:
+                raise ValueError(f"--member {item!r}: the label {label!r} is taken (labels name the table's columns)")
             members.append((label, pd.read_csv(csv, keep_default_na=False)))
         if "table1" not in args.tasks:
             raise ValueError(f"--tasks {' '.join(args.tasks)}: the comparison is of Table I cells; include table1")

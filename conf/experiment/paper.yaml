@@ -15,6 +15,11 @@ runs:
   proposed-lstm-s0: {method: proposed, model: lstm, seed: 0}
   conventional-lstm-s0: {method: conventional, model: lstm, seed: 0}
   proposed-ffn-s0: {method: proposed, model: ffn, seed: 0}
+# The three seeds of each row's TDNN as one policy, a candidate of the report's selection beside
+# each seed (reports/ablations.md, twentieth study). dvc.yaml lists three members per ensemble.
+ensembles:
+  proposed-tdnn: [proposed-tdnn-s0, proposed-tdnn-s1, proposed-tdnn-s2]
+  conventional-tdnn: [conventional-tdnn-s0, conventional-tdnn-s1, conventional-tdnn-s2]
 report:
   tables:
     primary_model: tdnn    # rows (a)-(d) of Table I

@@ -223,7 +223,7 @@ def cycles(edges: dict[str, set[str]]) -> list[list[str]]:
 #: How the top level of the package groups in the package picture: the pipeline's stage
 #: entry points, the tooling that runs them, and the common helpers (errors, io, stage,
 #: extras, the package itself); every subpackage is its own group.
-STAGES = ("teach", "augment", "replay", "train", "validate", "evaluate", "ceiling", "report", "ablate")
+STAGES = ("teach", "augment", "replay", "train", "validate", "evaluate", "ensemble", "ceiling", "report", "ablate")
 TOOLING = ("compose", "smoke", "parallel_repro", "imports")
 
 

@@ -209,3 +209,32 @@ def test_the_fig5_reading_compares_the_methods_recurrent_states(primary, expecte
     assert f"accuracy {accuracy[expected]:.2f} (proposed)" in fig5[0]
     # every feed-forward policy gets its own line, Table I's tdnn rows among them
     assert [line.split(" (")[0] for line in lines if "named layer" in line] == ["conventional-tdnn", "proposed-ffn", "proposed-tdnn"]
+
+
+def test_a_seed_ensemble_is_chosen_by_validation_and_tabled_but_not_pooled(tree):
+    from movgrasp.seed_ensemble import ENSEMBLE_SEED
+
+    results = tree / "results"
+    validation = {"proposed-lstm-s0": (0, 0.5), "proposed-lstm-s1": (1, 0.75)}
+    for run, (seed, rate) in validation.items():
+        rows = [dict(r, trial_seed=r["trial_seed"] + 100000) for r in trial_rows("proposed", "lstm", seed, lambda c, l, r=rate: r)]
+        write_trials(results / "validation" / run / "trials.csv", rows)
+    folder = results / "ensembles" / "proposed-lstm"  # paths.ensembles
+    write_trials(folder / "validation" / "trials.csv",
+                 [dict(r, trial_seed=r["trial_seed"] + 100000) for r in trial_rows("proposed", "lstm", ENSEMBLE_SEED, lambda c, l: 1.0)])
+    write_trials(folder / "table1" / "trials.csv",
+                 trial_rows("proposed", "lstm", ENSEMBLE_SEED, lambda c, l: 0.5 if c == "step-50-100" else 1.0))
+    build_report(_cfg(tree, ensembles_dir=str(results / "ensembles")))
+    tables = tree / "reports" / "tables"
+    pooled = pd.read_csv(tables / "table1.csv")
+    cell = pooled[(pooled["row"] == "c") & (pooled["condition"] == "fixed-100")].iloc[0]
+    assert (cell["successes"], cell["trials"]) == (3 * 3 + 3 * 4, 24)  # the seeds' trials only
+    selection = pd.read_csv(tables / "selection.csv").set_index("seed")
+    assert selection.loc[ENSEMBLE_SEED, "selected"] and not selection.loc[1, "selected"]
+    selected = pd.read_csv(tables / "table1_selected.csv")
+    step = selected[(selected["row"] == "c") & (selected["condition"] == "step-50-100")].iloc[0]
+    assert (step["successes"], step["trials"]) == (6, 12)  # the ensemble's own Table I trials
+    ensembles = pd.read_csv(tables / "table1_ensembles.csv")
+    assert set(ensembles["model"]) == {"lstm"} and ensembles["trials"].sum() == 8 * 5 * 4
+    md = (tables / "table1_selected.md").read_text()
+    assert "| proposed | lstm | ensemble |" in md and "seeds stepped together as one policy" in md

@@ -49,3 +49,19 @@ def test_checkpoint_choices_are_read_per_run_and_tabulated(tmp_path):
     md = checkpoint_choices_markdown(choices)
     assert "| proposed-lstm-s0 | best 30/80 (640) · **epoch-0700 41/80 (700)** · last 12/80 (1000) | epoch-0700 |" in md
     assert checkpoint_choices_markdown(read_checkpoint_choices([])) == ""
+
+
+def test_a_seed_ensemble_is_one_more_candidate_and_a_tie_goes_to_the_single_seed():
+    from movgrasp.seed_ensemble import ENSEMBLE_SEED
+
+    validation = pd.concat([_rows({0: 0.25, 1: 0.5, ENSEMBLE_SEED: 0.75}),
+                            _rows({0: 0.5, 1: 0.25, ENSEMBLE_SEED: 0.5}, method="conventional")])
+    selection = select_seeds(validation).set_index(["method", "model", "seed"])
+    assert selection.loc[("proposed", "lstm", ENSEMBLE_SEED), "selected"]
+    assert selection["selected"].sum() == 2
+    assert selection.loc[("conventional", "lstm", 0), "selected"]  # 80 each: the single seed, not the ensemble
+    assert not selection.loc[("conventional", "lstm", ENSEMBLE_SEED), "selected"]
+    table1 = _rows({0: 0.0, 1: 0.0, ENSEMBLE_SEED: 1.0}, base=100000)
+    chosen = selected_trials(table1, select_seeds(validation))
+    assert set(chosen[chosen["method"] == "proposed"]["seed"]) == {ENSEMBLE_SEED}
+    assert "| proposed | lstm | ensemble | 120/160 | **yes** |" in selection_markdown(select_seeds(validation))

@@ -41,7 +41,8 @@ STAGES = sorted(stage_deps())
 
 
 def test_every_stage_has_an_entry_point():
-    assert STAGES == sorted(["teach", "augment", "replay", "train", "evaluate", "validate", "ceiling", "report"])
+    assert STAGES == sorted(["teach", "augment", "replay", "train", "evaluate", "validate", "ensemble", "ceiling",
+                             "report"])
     for stage in STAGES:
         assert module_file(stage_module(stage)) is not None, stage
     assert stage_module("validate") == f"{PACKAGE}.validate"  # evaluate's code on other trial seeds, per candidate
@@ -54,6 +55,21 @@ def test_stage_deps_cover_its_import_closure(stage):
     assert Path("src", *module.split(".")).with_suffix(".py") in closure
     missing = uncovered(closure, stage_deps()[stage])
     assert not missing, f"dvc.yaml stage {stage!r}: deps do not cover " + ", ".join(map(str, missing))
+
+
+def test_ensemble_deps_name_every_member_of_every_configured_ensemble():
+    """dvc.yaml names members by index (DVC cannot splice a list): each ensemble must have that many."""
+    import re
+
+    deps = stage_deps()["ensemble"]
+    indexed = sorted(int(m) for d in deps for m in re.findall(r"models/\$\{item\[(\d+)\]\}/validated\.ckpt", d))
+    assert indexed == list(range(len(indexed))) and indexed, deps
+    spec = _stages()["ensemble"]
+    assert [p for p in spec["params"] if p.startswith("runs.")] == [f"runs.${{item[{k}]}}" for k in indexed]
+    ensembles = yaml.safe_load((ROOT / "params.yaml").read_text(encoding="utf-8"))["ensembles"]
+    assert ensembles, "the paper config has ensembles"
+    for name, members in ensembles.items():
+        assert len(members) == len(indexed), f"ensembles.{name}: {len(members)} members, dvc.yaml names {len(indexed)}"
 
 
 def test_every_code_dep_exists():

@@ -31,7 +31,8 @@ def test_every_experiment_composes_with_runs(experiment):
 
 
 def test_dvc_yaml_stages_match_runs():
-    """Every run becomes one train, one evaluate and one validate stage, chained into report (beside the ceiling)."""
+    """Every run becomes one train, one evaluate and one validate stage, every ensemble one ensemble stage,
+    chained into report (beside the ceiling)."""
     cfg = yaml.safe_load((ROOT / "params.yaml").read_text())
     out = subprocess.run(
         [str(Path(sys.executable).with_name("dvc")), "stage", "list", "--name-only"],
@@ -39,6 +40,7 @@ def test_dvc_yaml_stages_match_runs():
     ).stdout.split()
     expected = {"teach", "augment", "replay", "ceiling", "report"}
     expected |= {f"{stage}@{name}" for stage in ("train", "evaluate", "validate") for name in cfg["runs"]}
+    expected |= {f"ensemble@{name}" for name in cfg["ensembles"]}
     assert set(out) == expected
 
 

@@ -5,15 +5,11 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
-import torch
 import yaml
 
-from movgrasp.models import EncoderConfig, JointNormalizer, ModelConfig, Policy, build_model, save_checkpoint
-from movgrasp.models.checkpoint import checkpoint_meta
-from movgrasp.models.networks import GripperConfig
+from test_seed_ensemble import _checkpoint  # the test file beside this one (pytest puts its folder on sys.path)
 
 ROOT = Path(__file__).resolve().parents[2]
 spec = importlib.util.spec_from_file_location("ensemble_study", ROOT / "studies" / "ensemble.py")
@@ -21,64 +17,8 @@ study = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(study)
 
 
-def _checkpoint(path: Path, seed: int, kind: str = "tdnn", gripper: str = "continuous", chunk: int = 3) -> Path:
-    cfg = ModelConfig(kind=kind, encoder=EncoderConfig(kind="keypoint", channels=[4, 8], strides=[2, 2], num_keypoints=2),
-                      hidden_dim=12, gripper=GripperConfig(mode=gripper), chunk=chunk)
-    torch.manual_seed(seed)
-    model = build_model(cfg).eval()
-    rng = np.random.default_rng(seed)
-    low = np.array([-1.0, -1.0, -1.0, -1.0, -0.01], np.float32)
-    joints = (low + rng.random((3, 30, 5)) * (0.03 - 2 * low)).astype(np.float32)
-    mask = np.ones((3, 30), bool)
-    normalizer = JointNormalizer.fit([joints], [mask])
-    meta = checkpoint_meta(name=kind, method="proposed", seed=seed, model_config=cfg, train_config={},
-                           joint_input="measured", normalizer=normalizer)
-    save_checkpoint(path, model, meta)
-    return path
-
-
-def test_combine_averages_the_arm_and_votes_the_gripper():
-    commands = np.array([[[0.1, 0.2, 0.0, 0.0, -0.01]], [[0.3, 0.2, 0.0, 0.0, 0.02]], [[0.5, 0.5, 0.0, 0.0, -0.01]]],
-                        np.float32)  # [M=3, B=1, J=5]; -0.01 is closed, 0.02 open
-    plain = study.combine(commands, None)
-    np.testing.assert_allclose(plain, commands.mean(0))
-    voted = study.combine(commands, np.array([[True], [False], [True]]))
-    np.testing.assert_allclose(voted[:, :4], commands.mean(0)[:, :4])
-    assert voted[0, -1] == np.float32(-0.01)  # two of three closed
-    voted = study.combine(commands, np.array([[True], [False], [False]]))
-    assert voted[0, -1] == np.float32(0.02)  # one of three closed: open
-    two = study.combine(commands[:2], np.array([[True], [False]]))
-    assert two[0, -1] == np.float32(0.02)  # a tie stays open: more than half must close
-
-
-@pytest.mark.parametrize("gripper", ["continuous", "hysteresis"])
-def test_the_ensemble_sends_the_combination_of_its_members_stepped_alone(tmp_path, gripper):
-    paths = [_checkpoint(tmp_path / f"m{k}.ckpt", seed=k, gripper=gripper) for k in range(3)]
-    ensemble = study.EnsemblePolicy(paths)
-    alone = [Policy.from_checkpoint(p) for p in paths]
-    rng = np.random.default_rng(0)
-    ensemble.reset(2)
-    for p in alone:
-        p.reset(2)
-    for _ in range(6):  # more steps than a chunk: the members' chunk histories are their own
-        image = rng.integers(0, 256, (2, 64, 128, 3), dtype=np.uint8)
-        joints = rng.normal(0.0, 0.3, (2, 5)).astype(np.float32)
-        got = ensemble.step(image, joints)
-        commands = np.stack([p.step(image, joints) for p in alone])
-        closed = None
-        if gripper == "hysteresis":
-            closed = np.stack([c[:, -1] == np.float32(p.checkpoint.normalizer.lower[-1]) for c, p in zip(commands, alone)])
-        np.testing.assert_array_equal(got, study.combine(commands, closed))
-        assert got.shape == (2, 5) and got.dtype == np.float32
-
-
-def test_members_of_another_kind_or_too_few_are_refused(tmp_path):
+def test_a_missing_checkpoint_is_refused(tmp_path):
     tdnn = _checkpoint(tmp_path / "a.ckpt", seed=0)
-    lstm = _checkpoint(tmp_path / "b.ckpt", seed=1, kind="lstm")
-    with pytest.raises(ValueError, match=r"^--checkpoint .*b\.ckpt: model 'lstm', the first member's is 'tdnn'$"):
-        study.EnsemblePolicy([tdnn, lstm])
-    with pytest.raises(ValueError, match="at least two members"):
-        study.EnsemblePolicy([tdnn])
     with pytest.raises(SystemExit, match=r"^ensemble: --checkpoint .*missing\.ckpt: no such file$"):
         study.main(["--checkpoint", str(tdnn), "--checkpoint", str(tmp_path / "missing.ckpt"),
                     "--params", str(_params(tmp_path / "p.yaml", {})), "--out", str(tmp_path / "out")])
@@ -105,7 +45,7 @@ def test_an_ensemble_of_one_policy_twice_grasps_as_that_policy(tiny_checkpoint, 
                 "--member", f"alone={single.out_dir / 'trials.csv'}", "--out", str(tmp_path / "ens")])
     got = pd.read_csv(tmp_path / "ens" / "results" / "proposed-lstm-ensemble" / "trials.csv", keep_default_na=False)
     want = pd.read_csv(single.out_dir / "trials.csv", keep_default_na=False)
-    assert (got.seed == study.ENSEMBLE_SEED).all() and len(got) == 4
+    assert (got.seed == -1).all() and len(got) == 4
     cols = ["condition", "lane", "trial_seed", "success", "failure", "grasp_time", "episode_time"]
     pd.testing.assert_frame_equal(got[cols], want[cols])
     table = pd.read_csv(tmp_path / "ens" / "ensemble.csv")
@@ -142,4 +82,18 @@ def test_a_member_without_the_ensembles_trials_is_refused_before_any_trial_runs(
         study.main(args)
     with pytest.raises(SystemExit, match=r"^ensemble: --tasks disturbance: the comparison is of Table I cells"):
         study.main([*args[:-2], "--tasks", "disturbance", "--out", str(tmp_path / "out")])
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("labels", [["ensemble"], ["s0", "s0"]])
+def test_a_member_label_that_would_name_two_columns_is_refused(tmp_path, labels):
+    member = tmp_path / "member.csv"
+    member.write_text("task\n")
+    paths = [_checkpoint(tmp_path / f"m{k}.ckpt", seed=k) for k in range(2)]
+    args = ["--checkpoint", str(paths[0]), "--checkpoint", str(paths[1]), "--params", str(_params(tmp_path / "p.yaml", {})),
+            "--out", str(tmp_path / "out")]
+    for label in labels:
+        args += ["--member", f"{label}={member}"]
+    with pytest.raises(SystemExit, match=rf"^ensemble: --member '{labels[-1]}=.*': the label '{labels[-1]}' is taken"):
+        study.main(args)
     assert not (tmp_path / "out").exists()

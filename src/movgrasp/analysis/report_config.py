@@ -40,6 +40,7 @@ class ReportConfig:
     """The ``report`` stage (``conf/report/default.yaml`` plus ``paths``)."""
 
     results_dir: str = "results"          # evaluate outputs: <run>/trials.csv
+    ensembles_dir: str = "results/ensembles"  # the ensemble stage's outputs: <name>/{validation,table1}/trials.csv
     models_dir: str = "models"            # train outputs: <run>/metrics.csv and checkpoints
     raw_dir: str = "data/raw"             # teach outputs (PCA patterns)
     out_dir: str = "reports"              # where tables/, figures/ and report.md go
@@ -86,7 +87,8 @@ def check_config(cfg: ReportConfig) -> None:
 
 
 #: Keys of the ``report`` group that are set from ``paths``/``runs`` and not in its yaml.
-_FROM_PATHS = {"results_dir": "results", "models_dir": "models", "raw_dir": "raw", "out_dir": "reports"}
+_FROM_PATHS = {"results_dir": "results", "ensembles_dir": "ensembles", "models_dir": "models", "raw_dir": "raw",
+               "out_dir": "reports"}
 
 
 def report_config_from_dict(

@@ -70,7 +70,7 @@ OUTPUTS: tuple[str, ...] = (
     "tables/robustness.csv", "tables/robustness.md",
     "tables/internal_states.csv", "tables/internal_states.md", "tables/probe_accuracy.csv",
     "tables/replay_ceiling.csv", "tables/training_conditions.csv", "tables/training_metrics.csv", "tables/fidelity.md",
-    "tables/selection.csv", "tables/table1_selected.csv", "tables/table1_selected.md",
+    "tables/selection.csv", "tables/table1_selected.csv", "tables/table1_selected.md", "tables/table1_ensembles.csv",
     "figures/pca_lstm.png", "figures/pca_ffn.png", "figures/probe_accuracy.png",
     "figures/success_heatmap.png", "figures/training_curves.png", "figures/filmstrip_100rpm.png",
     "tables/generalisation_cells.csv", "tables/generalisation_curves.csv", "tables/generalisation.md",
@@ -253,17 +253,28 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
     write_csv(out("tables/training_metrics.csv"), training)
     fidelity = fidelity_markdown(replay, conditions, training)
     write_text(out("tables/fidelity.md"), fidelity)
-    validation_files = [] if cfg.sweep_dir else sorted((Path(cfg.results_dir) / "validation").glob("*/trials.csv"))
+    ensembles = Path(cfg.ensembles_dir)  # the ensemble stage's: <name>/validation/, <name>/table1/
+    validation_files = [] if cfg.sweep_dir else (sorted((Path(cfg.results_dir) / "validation").glob("*/trials.csv"))
+                                                 + sorted(ensembles.glob("*/validation/trials.csv")))
     selection = select_seeds(read_trials_files(validation_files, cfg.taught_lanes, lanes_y=lanes_y)
                              if validation_files else pd.DataFrame())
+    ensemble_files = [] if cfg.sweep_dir else sorted(ensembles.glob("*/table1/trials.csv"))
+    ensemble_trials = (read_trials_files(ensemble_files, cfg.taught_lanes, lanes_y=lanes_y) if ensemble_files
+                       else table_trials.iloc[0:0])
     write_csv(out("tables/selection.csv"), selection)
     choices = read_checkpoint_choices([] if cfg.sweep_dir else
                                       sorted((Path(cfg.results_dir) / "validation").glob("*/checkpoints.csv")))
     write_csv(out("tables/checkpoints.csv"), choices)
-    selected = build_table1(selected_trials(table_trials, selection), tc) if not selection.empty else table.iloc[0:0]
+    candidates = pd.concat([table_trials, ensemble_trials], ignore_index=True) if ensemble_files else table_trials
+    selected = build_table1(selected_trials(candidates, selection), tc) if not selection.empty else table.iloc[0:0]
     write_csv(out("tables/table1_selected.csv"), selected)
+    ensemble_table = build_table1(ensemble_trials, tc)
+    write_csv(out("tables/table1_ensembles.csv"), ensemble_table)
     chosen = (checkpoint_choices_markdown(choices) + "\n" if not choices.empty else "") + selection_markdown(selection) \
-        + ("\n" + table1_markdown(selected, tc) if not selection.empty else "")
+        + ("\n" + table1_markdown(selected, tc, "the chosen seed or seed ensemble of each row") if not selection.empty
+           else "") \
+        + ("\n" + table1_markdown(ensemble_table, tc, "each row's seeds stepped together as one policy (the ensemble "
+                                   "stage), whether chosen or not") if ensemble_files else "")
     write_text(out("tables/table1_selected.md"), chosen)
     if cfg.sweep_dir:
         summary = _sweep_summary(trials, cfg)
@@ -393,7 +404,9 @@ def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, no
               "Each run's checkpoint, chosen among its saved epochs by closed-loop success on validation trials that "
               "Table I never uses (the `validate` stage; the tables above use these checkpoints), then one seed per "
               "method and model by the same score, and its Table I trials, which no choice saw (the table above "
-              "pools every seed).", "",
+              "pools every seed). Where the `ensemble` stage ran, the row's seeds stepped together as one policy "
+              "(arm commands averaged, the gripper closed by majority) are one more candidate, scored on the same "
+              "validation trials; a tie goes to the single seed.", "",
               chosen,
               "## Imitation fidelity: the data's ceiling and the training conditions", "", fidelity,
               "## Robustness tasks (paper V-C to V-F)", "", robustness_markdown(robustness, tc),

@@ -7,6 +7,10 @@ model) the seed whose chosen checkpoint has the most validation successes is cho
 the lower seed), and its Table I trials, which no choice saw, are tabulated beside the
 pooled table. Both are labelled: the pooled table says what the
 method gives over seeds, the selected one what a user who validates before deploying gets.
+
+A seed ensemble (the ``ensemble`` stage: the seeds stepped together; a negative ``seed``, which no
+training run has) is one more candidate of its (method, model), scored on the same validation
+trials; on a tie a single seed is chosen, the cheaper policy to run.
 """
 
 from __future__ import annotations
@@ -24,7 +28,8 @@ def select_seeds(validation: pd.DataFrame) -> pd.DataFrame:
               .agg(validation_successes="sum", validation_trials="size").reset_index())
     scores["selected"] = False
     for _, group in scores.groupby(["method", "model"], sort=True):
-        best = group.sort_values(["validation_successes", "seed"], ascending=[False, True]).index[0]
+        order = group.assign(ensemble=group["seed"] < 0)
+        best = order.sort_values(["validation_successes", "ensemble", "seed"], ascending=[False, True, True]).index[0]
         scores.loc[best, "selected"] = True
     scores["validation_successes"] = scores["validation_successes"].astype(int)
     return scores[list(SELECTION_COLUMNS)]
@@ -63,7 +68,8 @@ def selection_markdown(selection: pd.DataFrame) -> str:
         return "(no validation trials: run the `validate` stage)\n"
     out = ["| method | model | seed | validation successes | chosen |", "|---|---|---:|---:|---|"]
     for _, r in selection.iterrows():
-        out.append(f"| {r['method']} | {r['model']} | {int(r['seed'])} | {int(r['validation_successes'])}/"
+        seed = "ensemble" if int(r["seed"]) < 0 else int(r["seed"])
+        out.append(f"| {r['method']} | {r['model']} | {seed} | {int(r['validation_successes'])}/"
                    f"{int(r['validation_trials'])} | {'**yes**' if r['selected'] else ''} |")
     return "\n".join(out) + "\n"
 

@@ -175,15 +175,16 @@ def _trial_note(table: pd.DataFrame) -> str:
     return f"{int(measured.min())}–{int(measured.max())} trials per cell"
 
 
-def table1_markdown(table: pd.DataFrame, cfg: TableConfig) -> str:
+def table1_markdown(table: pd.DataFrame, cfg: TableConfig, scope: str = "pooled over seeds") -> str:
     """Table I as Markdown, laid out like the paper's (rows (a)-(d)..., 5 fixed + 3 variable speeds).
 
     Each measured cell is ``rate [ci_low–ci_high]`` in percent; the paper's rows follow.
+    ``scope`` says whose trials the rows hold.
     """
     heads = _header_labels(cfg.conditions)
     level = f"{100 * cfg.confidence:.0f} %"
     out = [
-        f"**Table I. Success rate of the speed-change task [%]** — ours: pooled over seeds, "
+        f"**Table I. Success rate of the speed-change task [%]** — ours: {scope}, "
         f"Wilson {level} interval in brackets, {_trial_note(table)}; paper: 10 trials per cell.",
         "",
         "| | " + " | ".join(heads) + " |",
