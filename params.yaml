@@ -601,6 +601,9 @@ validation:
   seed_base: 200000
   trials: 2
   from_fraction: 0.6
+  chunk_decays:
+  - -0.25
+  - -0.5
 report:
   results_dir: null
   models_dir: null

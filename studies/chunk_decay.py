@@ -23,7 +23,6 @@ list the trained value first).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -50,27 +49,17 @@ def _decays(text: str) -> list[float]:
 def copy_with_decay(src: Path, models: Path, decay: float) -> tuple[str, Path]:
     """Copy checkpoint ``src`` to ``models/<run>/validated.ckpt`` with ``chunk_decay`` = ``decay``; (run, path).
 
-    Only the model config's ``chunk_decay`` changes: the weights and every other entry are copied as
-    they are. A checkpoint without action chunks (``chunk`` 1) is refused, naming the file.
+    Only the model config's ``chunk_decay`` changes (:func:`movgrasp.models.checkpoint.save_with_chunk_decay`).
+    A checkpoint without action chunks (``chunk`` 1) is refused, naming the file.
     """
-    import torch
-
-    from movgrasp.io import atomic_path
-    from movgrasp.models.checkpoint import META_KEY, load_checkpoint
+    from movgrasp.models.checkpoint import load_checkpoint, save_with_chunk_decay
 
     checkpoint = load_checkpoint(src)  # every entry checked before anything is written
     if checkpoint.model_config.chunk < 2:
         raise ValueError(f"--checkpoint {src}: chunk is {checkpoint.model_config.chunk}; chunk_decay acts with chunk > 1 only")
-    data = torch.load(src, map_location="cpu", weights_only=True)
-    config = json.loads(data[META_KEY]["model_config"])
-    config["chunk_decay"] = float(decay)
-    data[META_KEY]["model_config"] = json.dumps(config, sort_keys=True)
     run = run_name(checkpoint.method, checkpoint.name, checkpoint.seed)
     dst = models / run / "validated.ckpt"
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(dst) as tmp:
-        torch.save(data, tmp)
-    load_checkpoint(dst)  # the copy reads back as a checkpoint
+    save_with_chunk_decay(src, dst, decay)
     return run, dst
 
 

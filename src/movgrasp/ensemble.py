@@ -34,7 +34,7 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from movgrasp.seed_ensemble import ENSEMBLE_PARTS
-from movgrasp.stage import output_root, run_stage
+from movgrasp.stage import output_root, require_paths, require_sim, run_stage
 
 
 def ensemble_members(c: dict[str, Any]) -> tuple[str, list[str]]:
@@ -74,12 +74,8 @@ def ensemble_from_config(cfg: DictConfig) -> dict[str, Any]:
     c = OmegaConf.to_container(cfg, resolve=True)
     name, members = ensemble_members(c)
     settings = _validation_settings(c)
-    paths = c.get("paths") or {}
-    for key in ("models", "ensembles"):
-        if not isinstance(paths.get(key), str):
-            raise ConfigError(f"paths.{key}: missing (a folder path)")
-    if (c.get("robot") or {}).get("backend", "sim") != "sim":
-        raise ConfigError("robot.backend: the ensemble stage runs in the twin only (sim)")
+    paths = require_paths(c, "models", "ensembles")
+    require_sim(c, "ensemble")
     model = str(c["runs"][members[0]]["model"])
     checkpoints = [checkpoint_file(Path(paths["models"]) / m, "validated") for m in members]
     world = WorldConfig.from_dict(c.get("world") or {})

@@ -33,7 +33,7 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from movgrasp.stage import output_root, run_identity, run_stage
+from movgrasp.stage import output_root, require_paths, run_identity, run_stage
 
 BACKENDS = ("sim", "hardware")
 
@@ -61,10 +61,7 @@ def evaluate_from_config(cfg: DictConfig, operator: Any = None, out_dir: Path | 
     which = raw_eval.pop("checkpoint", "best")
     world = WorldConfig.from_dict(c.get("world") or {})
     eval_cfg = eval_config_from_mapping(raw_eval, world=world)
-    paths = c.get("paths") or {}
-    for key in ("models", "results"):
-        if not isinstance(paths.get(key), str):
-            raise ConfigError(f"paths.{key}: missing (a folder path)")
+    paths = require_paths(c, "models", "results")
     run = RunInfo(method=method, model=model, seed=seed)
     # Tasks with `models` run only for those model kinds (generalisation: lstm runs).
     eval_cfg = dataclasses.replace(eval_cfg, grid=for_model(eval_cfg.grid, model, list(c.get("models") or {}) or None))

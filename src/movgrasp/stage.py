@@ -44,6 +44,25 @@ def run_identity(config: Mapping[str, Any]) -> tuple[str, str, int]:
     return names[0], names[1], seed
 
 
+def require_paths(config: Mapping[str, Any], *keys: str) -> dict[str, str]:
+    """``paths.<key>`` of a resolved config for each of ``keys``, each a folder path (ConfigError naming the key)."""
+    from movgrasp.errors import ConfigError
+
+    paths = config.get("paths") or {}
+    for key in keys:
+        if not isinstance(paths.get(key), str):
+            raise ConfigError(f"paths.{key}: missing (a folder path)")
+    return {key: paths[key] for key in keys}
+
+
+def require_sim(config: Mapping[str, Any], stage: str) -> None:
+    """Refuse ``robot.backend`` other than the twin for a stage that runs many trials unattended."""
+    from movgrasp.errors import ConfigError
+
+    if (config.get("robot") or {}).get("backend", "sim") != "sim":
+        raise ConfigError(f"robot.backend: the {stage} stage runs in the twin only (sim)")
+
+
 def output_root(default: str) -> str:
     """Where a stage writes: ``default`` normally, the job's own folder in a Hydra multirun.
 

@@ -39,8 +39,8 @@ def test_checkpoint_choices_are_read_per_run_and_tabulated(tmp_path):
 
     files = []
     for run, successes in {"proposed-lstm-s0": [30, 41, 12], "proposed-lstm-s1": [20, 10, 5]}.items():
-        scores = choose(pd.DataFrame({"checkpoint": ["best", "epoch-0700", "last"], "epochs": [640, 700, 1000],
-                                      "successes": successes, "trials": [80] * 3}))
+        scores = choose(pd.DataFrame({"checkpoint": ["best", "epoch-0700", "last"], "chunk_decay": [0.0] * 3,
+                                      "epochs": [640, 700, 1000], "successes": successes, "trials": [80] * 3}))
         (tmp_path / run).mkdir()
         scores.to_csv(tmp_path / run / "checkpoints.csv", index=False)
         files.append(tmp_path / run / "checkpoints.csv")
@@ -49,6 +49,11 @@ def test_checkpoint_choices_are_read_per_run_and_tabulated(tmp_path):
     md = checkpoint_choices_markdown(choices)
     assert "| proposed-lstm-s0 | best 30/80 (640) · **epoch-0700 41/80 (700)** · last 12/80 (1000) | epoch-0700 |" in md
     assert checkpoint_choices_markdown(read_checkpoint_choices([])) == ""
+    decays = choose(pd.DataFrame({"checkpoint": ["best", "last", "best"], "chunk_decay": [0.0, 0.0, -0.5],
+                                  "epochs": [640, 1000, 640], "successes": [30, 20, 33], "trials": [80] * 3}), among=[0, 2])
+    decays.to_csv(tmp_path / "proposed-lstm-s1" / "checkpoints.csv", index=False)
+    md = checkpoint_choices_markdown(read_checkpoint_choices(files))
+    assert "| proposed-lstm-s1 | best 30/80 (640) · last 20/80 (1000) · **best @ chunk_decay -0.5 33/80 (640)** | best @ chunk_decay -0.5 |" in md
 
 
 def test_a_seed_ensemble_is_one_more_candidate_and_a_tie_goes_to_the_single_seed():

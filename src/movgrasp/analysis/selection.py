@@ -41,25 +41,38 @@ def selected_trials(trials: pd.DataFrame, selection: pd.DataFrame) -> pd.DataFra
     return trials.merge(chosen, on=["method", "model", "seed"], how="inner")
 
 
+CHOICE_COLUMNS = ("run", "checkpoint", "chunk_decay", "epochs", "successes", "trials", "chosen")
+
+
 def read_checkpoint_choices(files: list) -> pd.DataFrame:
     """The validate stage's ``checkpoints.csv`` of each run (``<run>/checkpoints.csv``), with a ``run`` column."""
     from pathlib import Path
 
     frames = [pd.read_csv(f).assign(run=Path(f).parent.name) for f in files]
     if not frames:
-        return pd.DataFrame(columns=["run", "checkpoint", "epochs", "successes", "trials", "chosen"])
-    return pd.concat(frames, ignore_index=True)[["run", "checkpoint", "epochs", "successes", "trials", "chosen"]]
+        return pd.DataFrame(columns=list(CHOICE_COLUMNS))
+    return pd.concat(frames, ignore_index=True)[list(CHOICE_COLUMNS)]
 
 
 def checkpoint_choices_markdown(choices: pd.DataFrame) -> str:
-    """One line per run: every candidate's validation successes, the chosen one in bold."""
+    """One line per run: every candidate's validation successes, the chosen one in bold.
+
+    A candidate run at another ``chunk_decay`` than the run's trained one (its first row) is named
+    ``<checkpoint> @ chunk_decay <d>``.
+    """
     if choices.empty:
         return ""
+
+    def label(r, trained: float) -> str:
+        return r.checkpoint if r.chunk_decay == trained else f"{r.checkpoint} @ chunk_decay {r.chunk_decay:g}"
+
     out = ["| run | candidates: validation successes (epochs) | chosen |", "|---|---|---|"]
     for run, group in choices.groupby("run", sort=True):
-        cells = [("**{}**" if r.chosen else "{}").format(f"{r.checkpoint} {int(r.successes)}/{int(r.trials)} ({int(r.epochs)})")
+        trained = group["chunk_decay"].iloc[0]
+        cells = [("**{}**" if r.chosen else "{}").format(f"{label(r, trained)} {int(r.successes)}/{int(r.trials)} ({int(r.epochs)})")
                  for r in group.itertuples()]
-        out.append(f"| {run} | {' · '.join(cells)} | {group.loc[group['chosen'], 'checkpoint'].iloc[0]} |")
+        chosen = next(r for r in group.itertuples() if r.chosen)
+        out.append(f"| {run} | {' · '.join(cells)} | {label(chosen, trained)} |")
     return "\n".join(out) + "\n"
 
 
@@ -74,5 +87,5 @@ def selection_markdown(selection: pd.DataFrame) -> str:
     return "\n".join(out) + "\n"
 
 
-__all__ = ["SELECTION_COLUMNS", "checkpoint_choices_markdown", "read_checkpoint_choices", "select_seeds", "selected_trials",
+__all__ = ["CHOICE_COLUMNS", "SELECTION_COLUMNS", "checkpoint_choices_markdown", "read_checkpoint_choices", "select_seeds", "selected_trials",
            "selection_markdown"]

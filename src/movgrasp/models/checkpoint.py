@@ -25,6 +25,7 @@ object (a pickled callable, a class instance) is refused before anything in it r
 from __future__ import annotations
 
 import json
+import math
 import pickle
 import re
 from dataclasses import dataclass
@@ -293,3 +294,30 @@ def check_state_dict(path: Path, state_dict: Mapping[str, torch.Tensor], model: 
     for key in state_dict:
         if key not in expected:
             raise CheckpointError(f"{path}: key 'state_dict.{STATE_PREFIX}{key}' is not a weight of a {model.kind!r} model")
+
+
+def save_with_chunk_decay(src: str | Path, dst: str | Path, decay: float) -> PolicyCheckpoint:
+    """Copy checkpoint ``src`` to ``dst`` with the run-time ``chunk_decay`` = ``decay``; the copy, loaded.
+
+    ``chunk_decay`` weighs a chunked policy's overlapping predictions at run time only
+    (:mod:`movgrasp.models.runtime`), so one trained checkpoint can be run at several values.
+    Only the model config's ``chunk_decay`` changes: the weights and every other entry are
+    copied as they are. A checkpoint without action chunks (``chunk`` 1) is refused, naming
+    the file.
+    """
+    from movgrasp.io import atomic_path
+
+    src = Path(src)
+    checkpoint = load_checkpoint(src)  # every entry checked before anything is written
+    if checkpoint.model_config.chunk < 2:
+        raise CheckpointError(f"{src}: chunk is {checkpoint.model_config.chunk}; chunk_decay acts with chunk > 1 only")
+    if not math.isfinite(decay):
+        raise CheckpointError(f"{src}: chunk_decay {decay} must be a finite number")
+    data = _read(src)
+    config = json.loads(data[META_KEY]["model_config"])
+    config["chunk_decay"] = float(decay)
+    data[META_KEY]["model_config"] = json.dumps(config, sort_keys=True)
+    Path(dst).parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(dst) as tmp:
+        torch.save(data, tmp)
+    return load_checkpoint(dst)  # the copy reads back as a checkpoint
