@@ -161,6 +161,22 @@ def test_speed_change_sequences_play_the_source_at_the_changed_rate(tmp_path):
         assert [decode(f) for f in ds.images(i)[: len(expected)]] == [(s, t) for t in expected]
         assert changes[i]["at_step"] == k + d
     assert sum(c is not None for c in changes) == 8
+    # change_steps: the last step whose frame the unchanged sequence (same source, ratio, delay) shows too
+    steps, compared = ds.change_steps, 0
+    for i in range(len(ds)):
+        if changes[i] is None:
+            assert steps[i] == -1
+            continue
+        plain_i = next((j for j in range(len(ds)) if changes[j] is None and ds.source[j] == ds.source[i]
+                        and ds.speed_ratio[j] == ds.speed_ratio[i] and ds.delay_steps[j] == ds.delay_steps[i]), None)
+        if plain_i is None:  # 2 -> 1: the grid has no fixed ratio 2
+            continue
+        compared += 1
+        k = int(steps[i])
+        np.testing.assert_array_equal(ds.frame_index[i, :k + 1], ds.frame_index[plain_i, :k + 1])
+        assert ds.frame_index[i, k + 1] != ds.frame_index[plain_i, k + 1]
+    assert compared == 4
+    np.testing.assert_array_equal(ds.batch([1, 2]).change_step, steps[[1, 2]])
     plain = build_datasets(small_config(tmp_path, length=60))["proposed"]
     assert "speed_changes" not in plain.meta and "speed_changes" not in plain.meta["config"]  # the paper's bytes
 
@@ -266,6 +282,9 @@ def _corrupt(tmp_path, **changes) -> Path:
         (lambda ds: {"meta": np.array(json.dumps({k: v for k, v in ds.meta.items() if k != "fps"}))}, "lacks 'fps'"),
         (lambda ds: {"joints": ds.joints[:, :-1]}, r"key 'joints' has shape \(8, 19, 5\)"),
         (lambda ds: {"meta": np.array([{"a": 1}], dtype=object)}, "unreadable npz"),
+        (lambda ds: {"meta": np.array(json.dumps({**ds.meta, "speed_changes": [None]}))}, "meta.speed_changes must list"),
+        (lambda ds: {"meta": np.array(json.dumps({**ds.meta, "speed_changes": [{"to": 2.0}] * 8}))},
+         "meta.speed_changes must list"),
     ],
 )
 def test_load_rejects_each_defect_naming_file_and_key(tmp_path, change, match):

@@ -69,6 +69,27 @@ def test_chunk_loss_scores_each_offset_against_the_target_that_many_steps_later(
     assert chunk_loss(chunks, target, mask).item() == pytest.approx(0.5 * (0.0 + 9.0 / 6))
 
 
+def test_chunk_loss_leaves_out_what_a_window_before_a_change_would_foresee():
+    torch.manual_seed(0)
+    target = torch.randn(2, 8, 3)
+    mask = torch.ones(2, 8, dtype=torch.bool)
+    chunks = torch.stack([torch.cat((target[:, j + 1:], torch.zeros(2, j + 1, 3)), 1) for j in range(2)], 2)  # exact
+    unseen_after = torch.tensor([3, -1])  # sequence 0's belt changes after step 3; sequence 1 never
+    wrong = chunks.clone()
+    wrong[0, 3, 0] += 10.0  # made at step 3 for step 4: past the change, left out
+    wrong[0, 2, 1] += 10.0  # made at step 2 for step 5: left out
+    assert chunk_loss(wrong, target, mask, unseen_after=unseen_after).item() == 0.0
+    assert chunk_loss(wrong, target, mask).item() > 0.0  # scored without the change steps
+    for t, j in ((4, 0), (1, 1), (3, 1)):  # made after the change / for a step up to it / ... (3, 1) is unseen
+        probe = chunks.clone()
+        probe[0, t, j] += 1.0
+        scored = chunk_loss(probe, target, mask, unseen_after=unseen_after).item() > 0.0
+        assert scored == ((t, j) != (3, 1)), (t, j)
+    probe = chunks.clone()
+    probe[1, 3, 0] += 1.0  # sequence 1 has no change: scored
+    assert chunk_loss(probe, target, mask, unseen_after=unseen_after).item() > 0.0
+
+
 def _policy_and_model(tmp_path, cfg):
     torch.manual_seed(0)
     model = build_model(cfg).eval()

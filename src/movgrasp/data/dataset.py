@@ -78,6 +78,7 @@ class SequenceBatch:
     joints: np.ndarray  # float32 [B, T, 5]
     commands: np.ndarray  # float32 [B, T, 5]
     mask: np.ndarray  # bool [B, T]
+    change_step: np.ndarray  # int64 [B] last step before the belt's speed changes (``change_steps``); -1 = none
 
 
 @dataclass
@@ -115,6 +116,16 @@ class SequenceDataset:
         """float64 [T]: step t is played at ``t / fps`` seconds (the rewritten time grid)."""
         return np.arange(self.length, dtype=np.float64) / self.fps
 
+    @property
+    def change_steps(self) -> np.ndarray:
+        """int64 [N]: the last step of each sequence played before its speed change; -1 without one.
+
+        ``meta.speed_changes[i].at_step`` is the first step played at the new ratio: its frame is
+        still the one the old ratio shows, and the first frame that differs is the step after it.
+        """
+        changes = self.meta.get("speed_changes") or [None] * len(self)
+        return np.asarray([-1 if c is None else int(c["at_step"]) for c in changes], dtype=np.int64)
+
     def images(self, i: int) -> np.ndarray:
         """uint8 [T, H, W, 3]: the image seen at each step of sequence ``i`` (a copy)."""
         return self.frames[self.frame_index[i]]
@@ -139,6 +150,7 @@ class SequenceDataset:
             joints=self.joints[ids],
             commands=self.commands[ids],
             mask=self.mask[ids],
+            change_step=self.change_steps[ids],
         )
 
     def validate(self, where: str = "dataset") -> "SequenceDataset":
@@ -235,6 +247,17 @@ class SequenceDataset:
             raise DataFormatError(f"{where}: meta.cropped_steps must list one integer per sequence")
         if not isinstance(meta["config"], dict):
             raise DataFormatError(f"{where}: meta.config must be a JSON object")
+        changes = meta.get("speed_changes")
+        if changes is not None:
+            ok = isinstance(changes, list) and len(changes) == len(self.frame_index) and all(
+                c is None or (isinstance(c, dict) and _is_int(c.get("at_step")) and c["at_step"] >= 0
+                              and isinstance(c.get("to"), (int, float)) and not isinstance(c.get("to"), bool))
+                for c in changes
+            )
+            if not ok:
+                raise DataFormatError(
+                    f"{where}: meta.speed_changes must list, per sequence, null or {{to: ratio, at_step: step >= 0}}"
+                )
 
 
 def _is_int(value: Any) -> bool:

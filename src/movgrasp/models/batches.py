@@ -33,6 +33,7 @@ class _GatherBatch:
             "joints": torch.from_numpy(b.joints),  # float32 [B, T, J]
             "commands": torch.from_numpy(b.commands),  # float32 [B, T, J]
             "mask": torch.from_numpy(b.mask),  # bool [B, T]
+            "change_step": torch.from_numpy(b.change_step),  # int64 [B], -1 = no speed change
         }
         self._last = (key, batch)
         return dict(batch)

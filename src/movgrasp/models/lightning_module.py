@@ -103,6 +103,11 @@ class TrainConfig:
     # without the object left out), weighted by this in the training loss. It makes one
     # keypoint find the object whatever the initialisation; 0 = off (the paper).
     object_keypoint_weight: float = 0.0
+    # Belt-speed changes in the data (augment.<name>.speed_changes): leave out of the chunk loss
+    # what a window before the change would have to foresee, the commands after the change. No
+    # input shows whether the belt is about to change, so scoring them teaches the policy to
+    # hedge at constant speed. false = scored as every other step (no effect without changes).
+    mask_unseen_changes: bool = False
     val_dataset: str = "test"  # validation set: data/datasets/<val_dataset>.npz
     num_workers: int = 0  # DataLoader workers; pinned because results differ between settings
     # torch CPU threads. Pinned: results differ in the last bits between thread counts,
@@ -208,22 +213,34 @@ def object_keypoint_loss(features: torch.Tensor, images: torch.Tensor) -> torch.
 
 
 def chunk_loss(
-    chunks: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, step_weight: torch.Tensor | None = None
+    chunks: torch.Tensor,
+    target: torch.Tensor,
+    mask: torch.Tensor,
+    step_weight: torch.Tensor | None = None,
+    unseen_after: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Mean over the offsets of the masked MSE of the commands after the next one.
 
     ``chunks`` [B, T, K - 1, J] holds â_{t+2} ... â_{t+K} (normalised) at each step t; the one at
     offset k (k = 2 .. K) is scored against ``target`` [B, T, J] k - 1 steps later, where both
     steps are real (``mask`` [B, T]); ``step_weight`` [B, T] is the weight of the target's step.
+    ``unseen_after`` [B] (-1: none) leaves out the predictions made at steps t <= c of the
+    targets after c: what comes after step c (a belt-speed change) no input up to c shows.
     """
     t = target.shape[1]
+    steps = torch.arange(t, device=target.device).unsqueeze(0)  # [1, T]
     losses = []
     for j in range(chunks.shape[2]):
         shift = j + 1
         if shift >= t:
             break
         weight = None if step_weight is None else step_weight[:, shift:]
-        losses.append(masked_mse(chunks[:, :t - shift, j], target[:, shift:], mask[:, shift:] & mask[:, :t - shift], weight))
+        pairs = mask[:, shift:] & mask[:, :t - shift]  # [B, T - shift], indexed by the predicting step
+        if unseen_after is not None:
+            c = unseen_after.unsqueeze(1)  # [B, 1]
+            made = steps[:, :t - shift]
+            pairs = pairs & ~((made <= c) & (made + shift > c))
+        losses.append(masked_mse(chunks[:, :t - shift, j], target[:, shift:], pairs, weight))
     return torch.stack(losses).mean() if losses else chunks.sum() * 0.0
 
 
@@ -292,7 +309,8 @@ class MotionLightningModule(pl.LightningModule):
         result = {"joint_loss": joint_loss, "loss": cfg.joint_loss_weight * joint_loss}
         if out.chunks is not None:
             # Every command of the chunk weighs as the next one does (ACT): the loss is their mean.
-            result["chunk_loss"] = chunk_loss(out.chunks, target, mask, step_weight)
+            unseen = batch["change_step"] if train and cfg.mask_unseen_changes else None
+            result["chunk_loss"] = chunk_loss(out.chunks, target, mask, step_weight, unseen)
             k = out.chunks.shape[2] + 1
             result["loss"] = cfg.joint_loss_weight * (joint_loss + (k - 1) * result["chunk_loss"]) / k
         if train and cfg.object_keypoint_weight > 0:
