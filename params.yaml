@@ -406,7 +406,7 @@ train:
   - 8
   - 2
   object_keypoint_weight: 1.0
-  mask_unseen_changes: false
+  speed_change_loss: all
   val_dataset: test
   num_workers: 0
   num_threads: 1

@@ -90,6 +90,44 @@ def test_chunk_loss_leaves_out_what_a_window_before_a_change_would_foresee():
     assert chunk_loss(probe, target, mask, unseen_after=unseen_after).item() > 0.0
 
 
+def _change_losses(loss_mode: str, change_step: list[int], edit=None) -> float:
+    from movgrasp.models.batches import _GatherBatch
+    from movgrasp.models.datamodule import fit_normalizer
+    from movgrasp.models.lightning_module import MotionLightningModule
+
+    ds = make_dataset()
+    train_cfg = TrainConfig(speed_change_loss=loss_mode)
+    torch.manual_seed(0)
+    module = MotionLightningModule(dataclasses.replace(tiny_model_config("tdnn"), chunk=3), train_cfg,
+                                   fit_normalizer(ds, train_cfg), name="tdnn", method="proposed", seed=0)
+    batch = _GatherBatch(ds)(list(range(len(ds))))
+    batch["change_step"] = torch.tensor(change_step)
+    if edit is not None:
+        batch["commands"] = batch["commands"].clone()
+        edit(batch["commands"])
+    torch.manual_seed(1)  # the same input noise in every call
+    return module.losses(batch, train=True)["loss"].item()
+
+
+def test_after_change_scores_only_the_steps_that_show_the_change():
+    none = [-1, -1, -1, -1]
+    assert _change_losses("after_change", none) == _change_losses("all", none) == _change_losses("seen", none)
+    changed = [7, -1, -1, -1]  # sequence 0's belt changes after step 7
+    base = _change_losses("after_change", changed)
+
+    def before(commands):
+        commands[0, :8] += 0.5
+
+    def after(commands):
+        commands[0, 8] += 0.5
+
+    assert _change_losses("after_change", changed, before) == base  # steps 0-7 repeat a constant-speed sequence
+    assert _change_losses("after_change", changed, after) != base
+    assert _change_losses("all", changed, before) != _change_losses("all", changed)
+    with pytest.raises(ConfigError, match="train.speed_change_loss: 'later'"):
+        TrainConfig(speed_change_loss="later").validate()
+
+
 def _policy_and_model(tmp_path, cfg):
     torch.manual_seed(0)
     model = build_model(cfg).eval()

@@ -45,6 +45,8 @@ from movgrasp.models.pretrain import PretrainConfig
 
 #: Checkpoint entry holding the random generators' state (for bit-exact resumption).
 RNG_KEY = "movgrasp_rng"
+#: ``train.speed_change_loss``: which steps of a speed-change sequence the loss scores (TrainConfig).
+SPEED_CHANGE_LOSSES = ("all", "seen", "after_change")
 
 
 def _rng_state(device: torch.device) -> torch.Tensor:
@@ -103,11 +105,13 @@ class TrainConfig:
     # without the object left out), weighted by this in the training loss. It makes one
     # keypoint find the object whatever the initialisation; 0 = off (the paper).
     object_keypoint_weight: float = 0.0
-    # Belt-speed changes in the data (augment.<name>.speed_changes): leave out of the chunk loss
-    # what a window before the change would have to foresee, the commands after the change. No
-    # input shows whether the belt is about to change, so scoring them teaches the policy to
-    # hedge at constant speed. false = scored as every other step (no effect without changes).
-    mask_unseen_changes: bool = False
+    # Which steps of a belt-speed-change sequence (augment.<name>.speed_changes) the loss scores:
+    # all (every step, as any sequence); seen (not the chunk targets after the change predicted
+    # at steps before it: no input there shows whether the belt is about to change, so scoring
+    # them teaches the policy to hedge at constant speed); after_change (only the steps from
+    # the first one whose frame shows the change: before it the sequence repeats the
+    # constant-speed sequence of its source, ratio and delay step for step). No effect without changes.
+    speed_change_loss: str = "all"
     val_dataset: str = "test"  # validation set: data/datasets/<val_dataset>.npz
     num_workers: int = 0  # DataLoader workers; pinned because results differ between settings
     # torch CPU threads. Pinned: results differ in the last bits between thread counts,
@@ -159,6 +163,8 @@ class TrainConfig:
             raise ConfigError(f"{k}.key_step_quantile: {self.key_step_quantile} must lie in (0, 1)")
         if not 0.0 <= self.input_mixing <= 1.0:
             raise ConfigError(f"{k}.input_mixing: {self.input_mixing} must lie in [0, 1] (1 = sensor only)")
+        if self.speed_change_loss not in SPEED_CHANGE_LOSSES:
+            raise ConfigError(f"{k}.speed_change_loss: {self.speed_change_loss!r} (allowed: {', '.join(SPEED_CHANGE_LOSSES)})")
         if self.input_mixing_mode not in MIXING_MODES:
             raise ConfigError(f"{k}.input_mixing_mode: {self.input_mixing_mode!r} (allowed: {', '.join(MIXING_MODES)})")
         if self.joint_input not in JOINT_INPUTS:
@@ -305,12 +311,16 @@ class MotionLightningModule(pl.LightningModule):
         if train and cfg.closing_weight > 0:
             closing = closing_window_weights(batch["commands"], mask, cfg.closing_weight, *cfg.closing_window)
             step_weight = closing if step_weight is None else step_weight * closing
-        joint_loss = masked_mse(out.joints, target, mask, step_weight)
+        loss_mask = mask
+        if train and cfg.speed_change_loss == "after_change":
+            steps = torch.arange(mask.shape[1], device=mask.device).unsqueeze(0)  # [1, T]
+            loss_mask = mask & (steps > batch["change_step"].unsqueeze(1))  # change_step -1: every step
+        joint_loss = masked_mse(out.joints, target, loss_mask, step_weight)
         result = {"joint_loss": joint_loss, "loss": cfg.joint_loss_weight * joint_loss}
         if out.chunks is not None:
             # Every command of the chunk weighs as the next one does (ACT): the loss is their mean.
-            unseen = batch["change_step"] if train and cfg.mask_unseen_changes else None
-            result["chunk_loss"] = chunk_loss(out.chunks, target, mask, step_weight, unseen)
+            unseen = batch["change_step"] if train and cfg.speed_change_loss == "seen" else None
+            result["chunk_loss"] = chunk_loss(out.chunks, target, loss_mask, step_weight, unseen)
             k = out.chunks.shape[2] + 1
             result["loss"] = cfg.joint_loss_weight * (joint_loss + (k - 1) * result["chunk_loss"]) / k
         if train and cfg.object_keypoint_weight > 0:
