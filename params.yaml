@@ -407,6 +407,7 @@ train:
   - 2
   object_keypoint_weight: 1.0
   speed_change_loss: all
+  speed_change_skip_steps: 0
   val_dataset: test
   num_workers: 0
   num_threads: 1

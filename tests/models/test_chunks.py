@@ -90,13 +90,13 @@ def test_chunk_loss_leaves_out_what_a_window_before_a_change_would_foresee():
     assert chunk_loss(probe, target, mask, unseen_after=unseen_after).item() > 0.0
 
 
-def _change_losses(loss_mode: str, change_step: list[int], edit=None) -> float:
+def _change_losses(loss_mode: str, change_step: list[int], edit=None, skip_steps: int = 0) -> float:
     from movgrasp.models.batches import _GatherBatch
     from movgrasp.models.datamodule import fit_normalizer
     from movgrasp.models.lightning_module import MotionLightningModule
 
     ds = make_dataset()
-    train_cfg = TrainConfig(speed_change_loss=loss_mode)
+    train_cfg = TrainConfig(speed_change_loss=loss_mode, speed_change_skip_steps=skip_steps)
     torch.manual_seed(0)
     module = MotionLightningModule(dataclasses.replace(tiny_model_config("tdnn"), chunk=3), train_cfg,
                                    fit_normalizer(ds, train_cfg), name="tdnn", method="proposed", seed=0)
@@ -124,6 +124,17 @@ def test_after_change_scores_only_the_steps_that_show_the_change():
     assert _change_losses("after_change", changed, before) == base  # steps 0-7 repeat a constant-speed sequence
     assert _change_losses("after_change", changed, after) != base
     assert _change_losses("all", changed, before) != _change_losses("all", changed)
+
+    def skipped(commands):
+        commands[0, 8:10] += 0.5
+
+    def kept(commands):
+        commands[0, 10] += 0.5
+
+    skip = _change_losses("after_change", changed, skip_steps=2)
+    assert _change_losses("after_change", changed, skipped, skip_steps=2) == skip  # the first two changed steps
+    assert _change_losses("after_change", changed, kept, skip_steps=2) != skip
+    assert _change_losses("after_change", none, skip_steps=2) == _change_losses("all", none)
     with pytest.raises(ConfigError, match="train.speed_change_loss: 'later'"):
         TrainConfig(speed_change_loss="later").validate()
 

@@ -112,6 +112,10 @@ class TrainConfig:
     # the first one whose frame shows the change: before it the sequence repeats the
     # constant-speed sequence of its source, ratio and delay step for step). No effect without changes.
     speed_change_loss: str = "all"
+    # With after_change, also leave out this many steps after the first one that shows the
+    # change: windows in which one or two frames show the new speed are not scored, so the
+    # policy is not taught to react to a single frame's displacement. 0 = none.
+    speed_change_skip_steps: int = 0
     val_dataset: str = "test"  # validation set: data/datasets/<val_dataset>.npz
     num_workers: int = 0  # DataLoader workers; pinned because results differ between settings
     # torch CPU threads. Pinned: results differ in the last bits between thread counts,
@@ -150,6 +154,7 @@ class TrainConfig:
             "key_step_weight": self.key_step_weight,
             "closing_weight": self.closing_weight,
             "object_keypoint_weight": self.object_keypoint_weight,
+            "speed_change_skip_steps": self.speed_change_skip_steps,
             "num_workers": self.num_workers,
             "num_threads": self.num_threads,
         }
@@ -314,7 +319,8 @@ class MotionLightningModule(pl.LightningModule):
         loss_mask = mask
         if train and cfg.speed_change_loss == "after_change":
             steps = torch.arange(mask.shape[1], device=mask.device).unsqueeze(0)  # [1, T]
-            loss_mask = mask & (steps > batch["change_step"].unsqueeze(1))  # change_step -1: every step
+            first = batch["change_step"].unsqueeze(1) + cfg.speed_change_skip_steps  # change_step -1: every step
+            loss_mask = mask & ((steps > first) | (batch["change_step"].unsqueeze(1) < 0))
         joint_loss = masked_mse(out.joints, target, loss_mask, step_weight)
         result = {"joint_loss": joint_loss, "loss": cfg.joint_loss_weight * joint_loss}
         if out.chunks is not None:
