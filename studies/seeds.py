@@ -138,8 +138,8 @@ def draw(df: pd.DataFrame, path: Path) -> None:
     labels = list(dict.fromkeys(df.label))
     conditions = [c for c in CONDITIONS if c in df and df[c].notna().any()]
     panels = 3 if conditions else 2
-    fig, axes = plt.subplots(1, panels, figsize=(max(6.0, 1.3 * len(labels) + 3.0) + (5.0 if conditions else 0.0), 3.4),
-                             sharey=True, gridspec_kw={"width_ratios": [1, 1, 1.6][:panels]})
+    fig, axes = plt.subplots(1, panels, figsize=(max(6.0, 1.3 * len(labels) + 3.0) + (5.0 if conditions else 0.0), 4.2),
+                             sharey=True, gridspec_kw={"width_ratios": [1, 1, 2.0][:panels]}, layout="constrained")
     for ax, (column, total, title) in zip(axes, (("successes", "trials", "Table I"),
                                                  ("training_successes", "training_trials", "training conditions"))):
         for i, label in enumerate(labels):
@@ -148,7 +148,7 @@ def draw(df: pd.DataFrame, path: Path) -> None:
             ax.scatter([i] * len(g), rate, s=22, color=f"C{i}", zorder=3)
             ax.hlines(rate.mean(), i - 0.3, i + 0.3, color=f"C{i}", lw=2)
         ax.set_xticks(range(len(labels)), labels, rotation=25, ha="right", fontsize=8)
-        ax.set_title(f"{title} (a dot per seed, bar: mean)", fontsize=9)
+        ax.set_title(f"{title} (dot: seed, bar: mean)", fontsize=9)
     if conditions:  # per belt condition: a line per label through the seeds' mean, a dot per seed
         ax = axes[2]
         width = 0.8 / max(len(labels), 1)
@@ -162,14 +162,13 @@ def draw(df: pd.DataFrame, path: Path) -> None:
                 ax.scatter([x[k]] * len(rates), rates[c], s=10, color=f"C{i}", zorder=3)
             ax.plot(x, rates.mean().values, color=f"C{i}", lw=1.2, label=label)
         ax.set_xticks(range(len(conditions)), conditions, rotation=25, ha="right", fontsize=8)
-        ax.set_title("per belt condition (a dot per seed, line: mean)", fontsize=9)
-        ax.legend(fontsize=7, loc="lower left")
+        ax.set_title("per belt condition (dot: seed, line: mean)", fontsize=9)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.25), frameon=False)  # below: the dots stay visible
     for ax in axes:
         ax.set_ylim(0, 100)
         ax.grid(axis="y", alpha=0.3)
     axes[0].set_ylabel("success rate [%]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # the long labels and the legend stay in the picture
     plt.close(fig)
 
 
