@@ -408,6 +408,7 @@ train:
   object_keypoint_weight: 1.0
   speed_change_loss: all
   speed_change_skip_steps: 0
+  speed_change_carry: true
   val_dataset: test
   num_workers: 0
   num_threads: 1

@@ -21,6 +21,7 @@ closing_window: [8, 2]   # those steps: this many before the closing, and after 
 object_keypoint_weight: 0.0  # loss weight of keypoint 1's squared distance to the red pixels' centroid (keypoint encoder); 0 = off (the paper)
 speed_change_loss: all    # speed-change sequences: all steps scored | seen (no chunk target past a change the window cannot see) | after_change (only steps that show the change)
 speed_change_skip_steps: 0  # with after_change: also leave out this many steps after the first that shows the change
+speed_change_carry: true   # with after_change: also score the steps after the sequence's closing (the carry home); false = not
 val_dataset: test        # validation every epoch on <paths.datasets>/<val_dataset>.npz
 num_workers: 0           # DataLoader workers, pinned (results differ between settings)
 num_threads: 1           # torch CPU threads, pinned (bits differ between counts; 1 is fastest on a shared 2-core CPU); 0 = torch default

@@ -90,13 +90,13 @@ def test_chunk_loss_leaves_out_what_a_window_before_a_change_would_foresee():
     assert chunk_loss(probe, target, mask, unseen_after=unseen_after).item() > 0.0
 
 
-def _change_losses(loss_mode: str, change_step: list[int], edit=None, skip_steps: int = 0) -> float:
+def _change_losses(loss_mode: str, change_step: list[int], edit=None, skip_steps: int = 0, carry: bool = True) -> float:
     from movgrasp.models.batches import _GatherBatch
     from movgrasp.models.datamodule import fit_normalizer
     from movgrasp.models.lightning_module import MotionLightningModule
 
     ds = make_dataset()
-    train_cfg = TrainConfig(speed_change_loss=loss_mode, speed_change_skip_steps=skip_steps)
+    train_cfg = TrainConfig(speed_change_loss=loss_mode, speed_change_skip_steps=skip_steps, speed_change_carry=carry)
     torch.manual_seed(0)
     module = MotionLightningModule(dataclasses.replace(tiny_model_config("tdnn"), chunk=3), train_cfg,
                                    fit_normalizer(ds, train_cfg), name="tdnn", method="proposed", seed=0)
@@ -135,6 +135,20 @@ def test_after_change_scores_only_the_steps_that_show_the_change():
     assert _change_losses("after_change", changed, skipped, skip_steps=2) == skip  # the first two changed steps
     assert _change_losses("after_change", changed, kept, skip_steps=2) != skip
     assert _change_losses("after_change", none, skip_steps=2) == _change_losses("all", none)
+
+    # the tiny dataset closes at step 15 (three quarters of 20): without the carry, steps after it are not scored
+    def carry(commands):
+        commands[0, 16:] += 0.5
+
+    def closing(commands):
+        commands[0, 15] += 0.5
+
+    no_carry = _change_losses("after_change", changed, carry=False)
+    assert _change_losses("after_change", changed, carry, carry=False) == no_carry
+    assert _change_losses("after_change", changed, closing, carry=False) != no_carry
+    assert _change_losses("after_change", changed, carry) != _change_losses("after_change", changed)
+    assert _change_losses("after_change", [-1, 7, -1, -1], carry, carry=False) != _change_losses(
+        "after_change", [-1, 7, -1, -1], carry=False)  # sequence 0 has no change: its carry is scored
     with pytest.raises(ConfigError, match="train.speed_change_loss: 'later'"):
         TrainConfig(speed_change_loss="later").validate()
 

@@ -30,7 +30,7 @@ import torch.nn.functional as F
 from movgrasp.configs import config_from_mapping
 from movgrasp.data.dataset import SequenceDataset
 from movgrasp.errors import CheckpointError, ConfigError, MovgraspError
-from movgrasp.models.batches import _GatherBatch, closing_window_weights, key_step_weights, masked_mse
+from movgrasp.models.batches import _GatherBatch, close_steps, closing_window_weights, key_step_weights, masked_mse
 from movgrasp.models.checkpoint import (
     JOINT_INPUTS,
     META_KEY,
@@ -116,6 +116,10 @@ class TrainConfig:
     # change: windows in which one or two frames show the new speed are not scored, so the
     # policy is not taught to react to a single frame's displacement. 0 = none.
     speed_change_skip_steps: int = 0
+    # With after_change, also score the steps after the speed-change sequence closes its gripper
+    # (the carry home, played at the new ratio after an approach at the old one). false leaves
+    # the carry to the constant-speed sequences. true = scored.
+    speed_change_carry: bool = True
     val_dataset: str = "test"  # validation set: data/datasets/<val_dataset>.npz
     num_workers: int = 0  # DataLoader workers; pinned because results differ between settings
     # torch CPU threads. Pinned: results differ in the last bits between thread counts,
@@ -319,8 +323,12 @@ class MotionLightningModule(pl.LightningModule):
         loss_mask = mask
         if train and cfg.speed_change_loss == "after_change":
             steps = torch.arange(mask.shape[1], device=mask.device).unsqueeze(0)  # [1, T]
-            first = batch["change_step"].unsqueeze(1) + cfg.speed_change_skip_steps  # change_step -1: every step
-            loss_mask = mask & ((steps > first) | (batch["change_step"].unsqueeze(1) < 0))
+            change = batch["change_step"].unsqueeze(1)  # [B, 1]; -1: no change, every step scored
+            scored = steps > change + cfg.speed_change_skip_steps
+            if not cfg.speed_change_carry:
+                closing = close_steps(batch["commands"], mask).unsqueeze(1)  # -1 where a sequence never closes
+                scored = scored & ((closing < 0) | (steps <= closing))
+            loss_mask = mask & (scored | (change < 0))
         joint_loss = masked_mse(out.joints, target, loss_mask, step_weight)
         result = {"joint_loss": joint_loss, "loss": cfg.joint_loss_weight * joint_loss}
         if out.chunks is not None:
