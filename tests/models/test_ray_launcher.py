@@ -73,7 +73,7 @@ def _multirun(root: Path, datasets_dir: Path, env: dict, *launcher: str) -> tupl
     cmd = [sys.executable, "-m", "movgrasp.train", "-m", "--config-dir", str(root), "--config-name", "params",
            f"hydra.sweep.dir={root / 'sweep'}", "hydra/job_logging=disabled", "hydra/hydra_logging=disabled",
            *launcher, f"seed={','.join(map(str, SEEDS))}"]
-    done = subprocess.run(cmd, cwd=root, capture_output=True, text=True, env=env, timeout=600)
+    done = subprocess.run(cmd, cwd=root, capture_output=True, text=True, env=env, timeout=1800)  # a hang guard only: a loaded 2-core machine took > 600 s
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     return models, done.stdout + done.stderr
 
