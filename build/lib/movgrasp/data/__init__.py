@@ -1,0 +1,1 @@
+"""Teaching logs, their augmentation in time, and training datasets."""

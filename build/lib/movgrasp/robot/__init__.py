@@ -1,0 +1,1 @@
+"""Robot backends behind one interface: the MuJoCo twin and Dynamixel hardware."""
