@@ -1,1 +1,0 @@
-"""Teaching logs, their augmentation in time, and training datasets."""

@@ -1,1 +1,0 @@
-"""Robot backends behind one interface: the MuJoCo twin and Dynamixel hardware."""
