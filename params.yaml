@@ -203,7 +203,9 @@ augment:
     - 0
     - 10
     - 20
-    speed_changes: []
+    speed_changes:
+    - - 1.0
+      - 2.0
     change_leads_s:
     - 0.5
     - 1.0
@@ -406,9 +408,9 @@ train:
   - 8
   - 2
   object_keypoint_weight: 1.0
-  speed_change_loss: all
-  speed_change_skip_steps: 0
-  speed_change_carry: true
+  speed_change_loss: after_change
+  speed_change_skip_steps: 2
+  speed_change_carry: false
   val_dataset: test
   num_workers: 0
   num_threads: 1

@@ -20,7 +20,18 @@ train:
     conventional:
       max_epochs: 111        # 111 x 9 mini-batches = 999 steps, as proposed's 1000 full-batch steps
       snapshot_every_n_epochs: 10  # 90 steps, against proposed's 100
+  # Speed-up sequences (augment.proposed.speed_changes below) scored only where the window
+  # shows the change, from two steps after it, and not over the carry home (paper: no such
+  # sequences). Over nine seeds paired with constant-speed data the Table I total was the
+  # same (334 +- 50 against 333 +- 43 of 400), step-50-100 rose on 8 seeds (31 against 24
+  # of 50) and each seed's worst cell on 8 (54 % against 42 %; reports/ablations.md,
+  # twenty-fifth study). Conventional's data hold no speed change: its loss is as before.
+  speed_change_loss: after_change
+  speed_change_skip_steps: 2
+  speed_change_carry: false
 augment:
+  proposed:
+    speed_changes: [[1.0, 2.0]]  # sequences sped up from 1x to 2x, change_leads_s before the grasp (Table I's belt steps)
   # Each down-sampled step gets the joints an arm running the sped-up sequence reads, one
   # source step after the previous kept step (paper: the kept step's own, which at ratio 2
   # lie half-way to the next command; reports/ablations.md, thirteenth and fourteenth studies).
