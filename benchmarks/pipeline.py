@@ -1,7 +1,8 @@
 """The pipeline's stages: teaching logs, augmentation, training, evaluation, ``dvc repro``.
 
-``augment_s``        3 teaching logs of 140 steps -> the ``proposed`` dataset of 27 sequences
-                     (paper III-A, IV-B: ratios 1, 1.5, 2 x delays 0, +10, +20): read the logs
+``augment_s``        3 teaching logs of 140 steps -> the ``proposed`` dataset as params.yaml builds it
+                     (paper III-A, IV-B: ratios 1, 1.5, 2 x delays 0, +10, +20, 27 sequences;
+                     this project's design adds its speed-change sequences): read the logs
                      (:func:`load_sources`), build (:func:`build_dataset`) and write the ``.npz``
                      (:func:`save_dataset`), as the ``augment`` stage does for one dataset
 ``train_epoch_s``    one full-batch epoch of the paper config's proposed-lstm outside

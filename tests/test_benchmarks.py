@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 
 import pytest
+import yaml
 
 # benchmarks/ sits at the repository root beside src/; pytest's `pythonpath` finds it.
 from benchmarks import summarize
@@ -72,7 +73,9 @@ def test_quick_run_writes_both_reports(tmp_path):
     assert data["transformer_params"] > 0 and data["lstm_params"] > 0
     assert data["episode_floor_s"] > 0 and data["episode_over_floor"] > 0
     assert data["lockstep"]["speedup"] > 0
-    assert data["augment_s"]["sequences"] == 27 and data["augment_s"]["sources"] == 3
+    spec = yaml.safe_load((Path(__file__).parents[1] / "params.yaml").read_text())["augment"]["proposed"]
+    per_delay = len(spec["speed_ratios"]) + len(spec.get("speed_changes") or []) * len(spec["change_leads_s"])
+    assert data["augment_s"]["sequences"] == 3 * per_delay * len(spec["delay_steps"]) and data["augment_s"]["sources"] == 3
     for key in ("cpu", "cores", "ram_gib", "python", "torch", "mujoco", "load_average_start"):
         assert key in data["machine"]
     assert data["settings"]["quick"] is True

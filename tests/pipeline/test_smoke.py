@@ -102,7 +102,9 @@ def test_every_declared_output_exists_and_is_well_formed(pipeline):
     assert len(list_episodes(repo / "data/raw/manual")) == params["teach"]["manual_limit"]
     for path in list_episodes(repo / "data/raw/slow"):
         assert read_episode(path).meta["source"] == "sim"
-    assert len(load_dataset(repo / "data/datasets/proposed.npz")) == 27
+    spec = params["augment"]["proposed"]  # 3 sources x (ratios + speed changes x leads) x delays
+    per_delay = len(spec["speed_ratios"]) + len(spec.get("speed_changes") or []) * len(spec["change_leads_s"])
+    assert len(load_dataset(repo / "data/datasets/proposed.npz")) == 3 * per_delay * len(spec["delay_steps"])
     for run in runs:
         metrics = json.loads((repo / "models" / run / "metrics.json").read_text())
         assert metrics["epochs"] == params["train"]["max_epochs"]
