@@ -97,6 +97,19 @@ def _version(module: str) -> str | None:
         return None
 
 
+def _cpu_capability() -> str | None:
+    """The vector instruction set torch's CPU kernels run with (``AVX2``, ``AVX512``, ...).
+
+    Training results differ in the last bits between capabilities, and the difference grows
+    over a run: a run is bit-for-bit repeatable on machines of the same capability only.
+    """
+    try:
+        import torch
+    except ImportError:
+        return None
+    return str(torch.backends.cpu.get_cpu_capability())
+
+
 def machine_info() -> dict[str, Any]:
     """CPU model, cores, RAM, Python, library versions and the load average now."""
     try:
@@ -106,6 +119,7 @@ def machine_info() -> dict[str, Any]:
     affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return {
         "cpu": _cpu_model(),
+        "cpu_capability": _cpu_capability(),
         "cores": os.cpu_count(),
         "cores_usable": affinity,
         "ram_gib": _ram_gib(),

@@ -99,7 +99,7 @@ def render_markdown(results: dict[str, Any]) -> str:
         "",
         "## Machine",
         "",
-        f"- CPU: {m['cpu']} — {m['cores']} cores ({m['cores_usable']} usable), {m['ram_gib']} GiB RAM",
+        f"- CPU: {m['cpu']} ({m.get('cpu_capability') or 'capability not recorded'} kernels) — {m['cores']} cores ({m['cores_usable']} usable), {m['ram_gib']} GiB RAM",
         f"- Python {m['python']}, torch {m['torch']}, mujoco {m['mujoco']}, pytorch-lightning "
         f"{m['pytorch_lightning']}, numpy {m['numpy']}, dvc {m['dvc']}; MUJOCO_GL={m['mujoco_gl']}",
         f"- Load average at start (1, 5, 15 min): {m['load_average_start']}; at the end: {m.get('load_average_end')}",

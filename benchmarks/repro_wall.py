@@ -84,7 +84,7 @@ def render_markdown(result: dict[str, Any]) -> str:
         "",
         f"Written by `python -m benchmarks.repro_wall` (`make bench-repro`) from {result['source']}.",
         "",
-        f"- Machine: {m['cpu']}, {m['cores']} cores ({m['cores_usable']} usable), {m['ram_gib']} GiB RAM; "
+        f"- Machine: {m['cpu']} ({m.get('cpu_capability') or 'capability not recorded'} kernels), {m['cores']} cores ({m['cores_usable']} usable), {m['ram_gib']} GiB RAM; "
         f"torch {m['torch']}, dvc {m['dvc']}; load average when written {m['load_average_start']}",
         f"- Commit: {result.get('commit') or 'unknown'}; `--jobs {result['jobs']}`"
         + (f"; {result['note']}" if result.get("note") else ""),

@@ -93,7 +93,7 @@ def render_markdown(result: dict[str, Any]) -> str:
         "",
         f"Written by `python -m benchmarks.study_wall` (`make bench-study`) from {result['source']}.",
         "",
-        f"- Machine: {m['cpu']}, {m['cores']} cores ({m['cores_usable']} usable), {m['ram_gib']} GiB RAM; "
+        f"- Machine: {m['cpu']} ({m.get('cpu_capability') or 'capability not recorded'} kernels), {m['cores']} cores ({m['cores_usable']} usable), {m['ram_gib']} GiB RAM; "
         f"torch {m['torch']}; load average when written {m['load_average_start']}",
         f"- Commit: {result.get('commit') or 'unknown'}; {result['jobs']} jobs at once"
         + (f"; sweep overrides `{' '.join(result['overrides'])}`" if result.get("overrides") else "")

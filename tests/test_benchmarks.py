@@ -76,7 +76,7 @@ def test_quick_run_writes_both_reports(tmp_path):
     spec = yaml.safe_load((Path(__file__).parents[1] / "params.yaml").read_text())["augment"]["proposed"]
     per_delay = len(spec["speed_ratios"]) + len(spec.get("speed_changes") or []) * len(spec["change_leads_s"])
     assert data["augment_s"]["sequences"] == 3 * per_delay * len(spec["delay_steps"]) and data["augment_s"]["sources"] == 3
-    for key in ("cpu", "cores", "ram_gib", "python", "torch", "mujoco", "load_average_start"):
+    for key in ("cpu", "cpu_capability", "cores", "ram_gib", "python", "torch", "mujoco", "load_average_start"):
         assert key in data["machine"]
     assert data["settings"]["quick"] is True
     assert set(data["targets"]) >= {"episode_s", "eval_grid_s", "train_total_s", "repro_noop_s"}
