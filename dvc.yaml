@@ -14,6 +14,7 @@ stages:
     deps:
       - src/movgrasp/teach.py
       - src/movgrasp/__init__.py
+      - src/movgrasp/cpu.py
       - src/movgrasp/stage.py
       - src/movgrasp/errors.py
       - src/movgrasp/configs.py
@@ -58,6 +59,7 @@ stages:
     deps:
       - src/movgrasp/augment.py
       - src/movgrasp/__init__.py
+      - src/movgrasp/cpu.py
       - src/movgrasp/stage.py
       - src/movgrasp/errors.py
       - src/movgrasp/configs.py
@@ -81,6 +83,7 @@ stages:
     deps:
       - src/movgrasp/replay.py
       - src/movgrasp/__init__.py
+      - src/movgrasp/cpu.py
       - src/movgrasp/stage.py
       - src/movgrasp/errors.py
       - src/movgrasp/configs.py
@@ -113,6 +116,7 @@ stages:
       deps:
         - src/movgrasp/train.py
         - src/movgrasp/__init__.py
+        - src/movgrasp/cpu.py
         - src/movgrasp/stage.py
         - src/movgrasp/errors.py
         - src/movgrasp/configs.py
@@ -155,6 +159,7 @@ stages:
         - src/movgrasp/validate.py
         - src/movgrasp/evaluate.py
         - src/movgrasp/__init__.py
+        - src/movgrasp/cpu.py
         - src/movgrasp/stage.py
         - src/movgrasp/errors.py
         - src/movgrasp/configs.py
@@ -213,6 +218,7 @@ stages:
       deps:
         - src/movgrasp/evaluate.py
         - src/movgrasp/__init__.py
+        - src/movgrasp/cpu.py
         - src/movgrasp/stage.py
         - src/movgrasp/errors.py
         - src/movgrasp/configs.py
@@ -273,6 +279,7 @@ stages:
         - src/movgrasp/validate.py
         - src/movgrasp/evaluate.py
         - src/movgrasp/__init__.py
+        - src/movgrasp/cpu.py
         - src/movgrasp/stage.py
         - src/movgrasp/errors.py
         - src/movgrasp/configs.py
@@ -328,6 +335,7 @@ stages:
     deps:
       - src/movgrasp/ceiling.py
       - src/movgrasp/__init__.py
+      - src/movgrasp/cpu.py
       - src/movgrasp/stage.py
       - src/movgrasp/errors.py
       - src/movgrasp/configs.py
@@ -370,6 +378,7 @@ stages:
     deps:
       - src/movgrasp/report.py
       - src/movgrasp/__init__.py
+      - src/movgrasp/cpu.py
       - src/movgrasp/stage.py
       - src/movgrasp/errors.py
       - src/movgrasp/configs.py
