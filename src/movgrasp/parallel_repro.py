@@ -5,7 +5,7 @@ serial repro leaves all cores but one idle through the trainings and evaluations
 runs up to ``--jobs`` stages at once (default: every core, ``os.cpu_count()``), each as its
 own ``dvc repro --single-item <stage>`` started once the stages it reads from are done::
 
-    python -m movgrasp.parallel_repro [--jobs N] [--lock-timeout S] [targets ...]
+    python -m movgrasp.parallel_repro [--jobs N] [--lock-timeout S] [--prune-lock] [targets ...]
     make repro              # every core
     make repro JOBS=1       # plain serial `dvc repro`
 
@@ -24,6 +24,10 @@ What it guarantees:
   DVC's; new entries are appended in the order the stages *finished*, so at the end they
   are put back in serial order (entries that existed stay where they were, new ones
   follow in DVC's order), and restaged when ``core.autostage`` is on.
+- **``--prune-lock``** also drops, after a run that succeeded, the lock entries of stages
+  that no ``dvc.yaml`` defines any more (a ``foreach`` item removed from ``params.yaml``:
+  DVC keeps those entries, treeverse/dvc#5293), so the lock lists only the pipeline's own
+  stages. Off by default: without it the lock is exactly what a serial repro leaves.
 - **The first failure stops everything**: the other stages are interrupted (SIGINT to
   each one's process group, as Ctrl-C would), the failed stage's output is printed,
   then one line naming it, and the exit status is 1 (2 for a bad target or option, 130
@@ -398,9 +402,35 @@ def restore_serial_order(root: Path, plan: Plan, before: Mapping[Path, Sequence[
     return sorted(todo)
 
 
+def prune_stale_entries(root: Path) -> dict[Path, list[str]]:
+    """Drop the entries of every lock file whose stages its ``dvc.yaml`` no longer defines;
+    returns the names dropped per lock file (rewritten as DVC writes it, under the repository
+    lock, restaged if ``core.autostage`` is on)."""
+    from dvc.repo import Repo, lock_repo
+    from dvc.stage import PipelineStage
+    from dvc.utils.serialize import modify_yaml
+
+    with Repo(str(root)) as repo, lock_repo(repo), repo.scm_context(quiet=True):
+        defined: dict[Path, set[str]] = {}
+        for s in repo.index.stages:
+            if isinstance(s, PipelineStage):
+                defined.setdefault(Path(os.path.splitext(s.dvcfile.path)[0] + ".lock"), set()).add(s.name)
+        dropped = {}
+        for lockfile, names in defined.items():
+            stale = [name for name in lock_entry_names(lockfile) if name not in names]
+            if stale:
+                with modify_yaml(str(lockfile)) as data:
+                    for name in stale:
+                        del data["stages"][name]
+                repo.scm_context.track_file(os.path.relpath(lockfile))
+                dropped[lockfile] = stale
+    return dropped
+
+
 def parallel_repro(root: Path, targets: Sequence[str], jobs: int, *, lock_timeout_s: float = 600.0,
-                   log: Callable[[str], None] = print) -> Outcome:
-    """Plan, run ``jobs`` stages at a time, put the lock file back in serial order."""
+                   log: Callable[[str], None] = print, prune_lock: bool = False) -> Outcome:
+    """Plan, run ``jobs`` stages at a time, put the lock file back in serial order (and, with
+    ``prune_lock``, drop the entries of stages no ``dvc.yaml`` defines)."""
     root = Path(root).resolve()
     env = stage_env()
     start_s = time.perf_counter()
@@ -416,6 +446,11 @@ def parallel_repro(root: Path, targets: Sequence[str], jobs: int, *, lock_timeou
             for lockfile in retry_on_lock("dvc.lock", lambda: restore_serial_order(root, plan, before),
                                           lock_timeout_s=lock_timeout_s, log=log):
                 log(f"{os.path.relpath(lockfile, root)}: entries put back in serial order")
+    if prune_lock:
+        for lockfile, stale in retry_on_lock("dvc.lock", lambda: prune_stale_entries(root),
+                                             lock_timeout_s=lock_timeout_s, log=log).items():
+            log(f"{os.path.relpath(lockfile, root)}: dropped {len(stale)} entries of stages no longer defined "
+                f"({', '.join(stale)})")
     log(f"{len(outcome.ran)} stages run, {len(outcome.up_to_date)} up to date, "
         f"{outcome.retries} lock retries, {time.perf_counter() - start_s:.1f} s")
     return outcome
@@ -428,16 +463,18 @@ def main(argv: list[str] | None = None) -> int:
                         help="stages at once (default: os.cpu_count() = %(default)s); 1 runs plain `dvc repro`")
     parser.add_argument("--lock-timeout", type=float, default=600.0, metavar="S",
                         help="fail a stage whose DVC process found a lock busy for this long (default: %(default)s s)")
+    parser.add_argument("--prune-lock", action="store_true",
+                        help="after a successful run, drop lock entries of stages no dvc.yaml defines any more")
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error(f"--jobs must be >= 1, got {args.jobs}")
-    if args.jobs == 1:
+    if args.jobs == 1 and not args.prune_lock:
         return subprocess.call([_dvc(), "repro", *args.targets], env=stage_env())
     from dvc.exceptions import DvcException
 
     try:
         parallel_repro(Path.cwd(), args.targets, args.jobs, lock_timeout_s=args.lock_timeout,
-                       log=lambda line: print(line, flush=True))
+                       log=lambda line: print(line, flush=True), prune_lock=args.prune_lock)
     except StageFailed as exc:
         sys.stderr.write(exc.output if exc.output.endswith("\n") or not exc.output else exc.output + "\n")
         print(f"movgrasp parallel_repro: error: {exc}; the other stages were stopped", file=sys.stderr)

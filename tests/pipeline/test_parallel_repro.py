@@ -443,3 +443,24 @@ def test_bad_target_and_bad_jobs_are_one_line_exit_2(tmp_path):
     assert proc.stderr.startswith("movgrasp parallel_repro: error:") and "nosuchstage" in proc.stderr
     proc = _parallel(repo, "--jobs", "0", check=False)
     assert proc.returncode == 2 and "--jobs must be >= 1" in proc.stderr
+
+
+@pytest.mark.slow
+def test_real_dvc_prune_lock_drops_only_entries_of_stages_no_longer_defined(tmp_path):
+    repo = _tiny_repo(tmp_path / "repo", sleep=0.1)
+    _parallel(repo, "--jobs", "2")
+    assert list(yaml.safe_load((repo / "dvc.lock").read_text())["stages"]) == ["a", "x@b", "x@c", "d"]
+    # x@c leaves the pipeline: DVC itself keeps its lock entry (treeverse/dvc#5293)
+    without_c = (DVC_YAML.format(times=TIMES, sleep=0.1, short=1).replace(", c: 1", "")
+                 .replace("cat b.txt c.txt", "cat b.txt").replace("[b.txt, c.txt]", "[b.txt]"))
+    (repo / "dvc.yaml").write_text(without_c)
+    out = _parallel(repo, "--jobs", "2").stdout
+    assert "dropped" not in out
+    assert list(yaml.safe_load((repo / "dvc.lock").read_text())["stages"]) == ["a", "x@b", "x@c", "d"]
+    lock = yaml.safe_load((repo / "dvc.lock").read_text())["stages"]
+    out = _parallel(repo, "--jobs", "2", "--prune-lock").stdout
+    assert "dvc.lock: dropped 1 entries of stages no longer defined (x@c)" in out, out
+    pruned = yaml.safe_load((repo / "dvc.lock").read_text())["stages"]
+    assert list(pruned) == ["a", "x@b", "d"] and all(pruned[k] == lock[k] for k in pruned)
+    assert _run(["git", "diff", "--quiet", "dvc.lock"], repo, check=False).returncode == 0  # restaged (core.autostage)
+    assert _run([BIN / "dvc", "status"], repo).stdout.strip() == "Data and pipelines are up to date."
