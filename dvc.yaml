@@ -315,11 +315,9 @@ stages:
         - src/movgrasp/robot/dynamixel/follower.py
         - src/movgrasp/robot/dynamixel/leader.py
         - src/movgrasp/robot/dynamixel/tables.py
-        - models/${item[0]}/validated.ckpt   # five members (tests/pipeline/test_dvc_deps.py checks params.yaml's)
+        - models/${item[0]}/validated.ckpt   # three members (tests/pipeline/test_dvc_deps.py checks params.yaml's)
         - models/${item[1]}/validated.ckpt
         - models/${item[2]}/validated.ckpt
-        - models/${item[3]}/validated.ckpt
-        - models/${item[4]}/validated.ckpt
       params:
         - eval
         - world
@@ -328,8 +326,6 @@ stages:
         - runs.${item[0]}
         - runs.${item[1]}
         - runs.${item[2]}
-        - runs.${item[3]}
-        - runs.${item[4]}
       outs:
         - results/ensembles/${key}
 

@@ -14,14 +14,6 @@ runs:
     method: proposed
     model: tdnn
     seed: 2
-  proposed-tdnn-s3:
-    method: proposed
-    model: tdnn
-    seed: 3
-  proposed-tdnn-s4:
-    method: proposed
-    model: tdnn
-    seed: 4
   conventional-tdnn-s0:
     method: conventional
     model: tdnn
@@ -34,14 +26,6 @@ runs:
     method: conventional
     model: tdnn
     seed: 2
-  conventional-tdnn-s3:
-    method: conventional
-    model: tdnn
-    seed: 3
-  conventional-tdnn-s4:
-    method: conventional
-    model: tdnn
-    seed: 4
   proposed-lstm-s0:
     method: proposed
     model: lstm
@@ -59,14 +43,10 @@ ensembles:
   - proposed-tdnn-s0
   - proposed-tdnn-s1
   - proposed-tdnn-s2
-  - proposed-tdnn-s3
-  - proposed-tdnn-s4
   conventional-tdnn:
   - conventional-tdnn-s0
   - conventional-tdnn-s1
   - conventional-tdnn-s2
-  - conventional-tdnn-s3
-  - conventional-tdnn-s4
 ensemble: null
 paths:
   raw: data/raw

@@ -1,6 +1,6 @@
 # @package _global_
 # The paper's experiment (Yamamoto et al., Table I, Fig. 5, Fig. 7) with this project's
-# policy: Table I's rows (a)-(d) are proposed and conventional ten-frame TDNNs over five
+# policy: Table I's rows (a)-(d) are proposed and conventional ten-frame TDNNs over three
 # training seeds each (conf/design/project.yaml), the model that grasps where the paper's
 # LSTM, trained as this project can train it, does not (reports/ablations.md). The LSTM
 # of both methods stays for the internal states of Fig. 5, the feed-forward net for
@@ -9,21 +9,17 @@ runs:
   proposed-tdnn-s0: {method: proposed, model: tdnn, seed: 0}
   proposed-tdnn-s1: {method: proposed, model: tdnn, seed: 1}
   proposed-tdnn-s2: {method: proposed, model: tdnn, seed: 2}
-  proposed-tdnn-s3: {method: proposed, model: tdnn, seed: 3}
-  proposed-tdnn-s4: {method: proposed, model: tdnn, seed: 4}
   conventional-tdnn-s0: {method: conventional, model: tdnn, seed: 0}
   conventional-tdnn-s1: {method: conventional, model: tdnn, seed: 1}
   conventional-tdnn-s2: {method: conventional, model: tdnn, seed: 2}
-  conventional-tdnn-s3: {method: conventional, model: tdnn, seed: 3}
-  conventional-tdnn-s4: {method: conventional, model: tdnn, seed: 4}
   proposed-lstm-s0: {method: proposed, model: lstm, seed: 0}
   conventional-lstm-s0: {method: conventional, model: lstm, seed: 0}
   proposed-ffn-s0: {method: proposed, model: ffn, seed: 0}
-# The five seeds of each row's TDNN as one policy, a candidate of the report's selection beside
-# each seed (reports/ablations.md, twentieth study). dvc.yaml lists five members per ensemble.
+# The three seeds of each row's TDNN as one policy, a candidate of the report's selection beside
+# each seed (reports/ablations.md, twentieth study). dvc.yaml lists three members per ensemble.
 ensembles:
-  proposed-tdnn: [proposed-tdnn-s0, proposed-tdnn-s1, proposed-tdnn-s2, proposed-tdnn-s3, proposed-tdnn-s4]
-  conventional-tdnn: [conventional-tdnn-s0, conventional-tdnn-s1, conventional-tdnn-s2, conventional-tdnn-s3, conventional-tdnn-s4]
+  proposed-tdnn: [proposed-tdnn-s0, proposed-tdnn-s1, proposed-tdnn-s2]
+  conventional-tdnn: [conventional-tdnn-s0, conventional-tdnn-s1, conventional-tdnn-s2]
 report:
   tables:
     primary_model: tdnn    # rows (a)-(d) of Table I
