@@ -431,7 +431,7 @@ stages:
           cache: false
       - reports/figures/training_curves.png:
           cache: false
-      - reports/figures/filmstrip_100rpm.png:
+      - reports/figures/filmstrip.png:
           cache: false
       - reports/figures/generalisation_maps.png:
           cache: false

@@ -45,5 +45,5 @@ figures:
   dpi: 150                  # PNG resolution
   marker_every: 10          # PCA plots: a marker every this many steps
   filmstrip_frames: 8       # frames in the filmstrip
-  filmstrip_condition: fixed-100  # belt condition of the filmstrip trial
+  filmstrip_condition: fixed-100  # preferred belt condition of the filmstrip trial (else another recorded successful one, named in its caption)
   fps: 10.0                 # control rate [Hz], for time labels

@@ -238,3 +238,43 @@ def test_a_seed_ensemble_is_chosen_by_validation_and_tabled_but_not_pooled(tree)
     assert set(ensembles["model"]) == {"lstm"} and ensembles["trials"].sum() == 8 * 5 * 4
     md = (tables / "table1_selected.md").read_text()
     assert "| proposed | lstm | ensemble |" in md and "seeds stepped together as one policy" in md
+
+
+def test_validation_folders_of_runs_no_longer_configured_are_not_read(tree):
+    """Removing a run from `runs` leaves its stage outputs behind (DVC keeps them); the selection must not see them."""
+    from movgrasp.rollout.checkpoint_choice import choose
+
+    results = tree / "results"
+    for run, seed, rate in (("proposed-lstm-s0", 0, 0.5), ("proposed-lstm-s1", 1, 0.25), ("proposed-lstm-s7", 7, 1.0)):
+        rows = [dict(r, trial_seed=r["trial_seed"] + 100000) for r in trial_rows("proposed", "lstm", seed, lambda c, l, r=rate: r)]
+        write_trials(results / "validation" / run / "trials.csv", rows)
+        choose(pd.DataFrame({"checkpoint": ["best"], "chunk_decay": [0.0], "epochs": [10], "successes": [int(rate * 80)],
+                             "trials": [80]})).to_csv(results / "validation" / run / "checkpoints.csv", index=False)
+    build_report(_cfg(tree))  # runs: RUNS, without proposed-lstm-s7
+    tables = tree / "reports" / "tables"
+    selection = pd.read_csv(tables / "selection.csv")
+    lstm = selection[(selection["method"] == "proposed") & (selection["model"] == "lstm")].set_index("seed")
+    assert list(lstm.index) == [0, 1] and lstm.loc[0, "selected"]  # s7 grasps every validation trial, but is no run
+    assert set(pd.read_csv(tables / "checkpoints.csv")["run"]) == {"proposed-lstm-s0", "proposed-lstm-s1"}
+    every = _cfg(tree)
+    every.runs = []  # no run catalogue: every run folder is read
+    build_report(every)
+    assert 7 in set(pd.read_csv(tables / "selection.csv")["seed"])
+
+
+def test_the_filmstrip_prefers_its_condition_and_else_shows_another_recorded_success(tree):
+    from movgrasp.analysis.reporting import find_filmstrip
+
+    cfg = _cfg(tree)
+    files = [tree / "results" / run / "trials.csv" for run in RUNS]
+    rollouts = tree / "results" / "proposed-lstm-s1" / "rollouts"
+    write_rollout(rollouts / "table1-success.npz", camera_frames(steps=20), {"condition": "fixed-50", "lane": "A", "success": True})
+    write_rollout(rollouts / "table1-failure.npz", camera_frames(steps=20), {"condition": "fixed-100", "lane": "A", "success": False})
+    _, caption, path = find_filmstrip(files, cfg, "lstm")
+    assert path.name == "fixed-100_C_0.npz" and "fixed-100, lane C" in caption  # the configured condition first
+    (tree / "results" / "proposed-lstm-s0" / "rollouts" / "fixed-100_C_0.npz").unlink()
+    images, caption, path = find_filmstrip(files, cfg, "lstm")
+    assert path == rollouts / "table1-success.npz" and caption == "proposed-lstm-s1: successful grasp, fixed-50, lane A"
+    assert images.shape == (20, 64, 128, 3)  # never the failed fixed-100 trial
+    (rollouts / "table1-success.npz").unlink()
+    assert find_filmstrip(files, cfg, "lstm") is None

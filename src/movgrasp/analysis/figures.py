@@ -35,7 +35,7 @@ class FigureConfig:
     dpi: int = 150                    # PNG resolution
     marker_every: int = 10            # PCA plots: one marker every this many steps
     filmstrip_frames: int = 8         # frames shown in the filmstrip
-    filmstrip_condition: str = "fixed-100"  # the belt condition of the filmstrip trial
+    filmstrip_condition: str = "fixed-100"  # the preferred belt condition of the filmstrip trial
     fps: float = 10.0                 # control rate, to label time axes in seconds
 
 

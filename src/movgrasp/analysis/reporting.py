@@ -72,7 +72,7 @@ OUTPUTS: tuple[str, ...] = (
     "tables/replay_ceiling.csv", "tables/training_conditions.csv", "tables/training_metrics.csv", "tables/fidelity.md",
     "tables/selection.csv", "tables/table1_selected.csv", "tables/table1_selected.md", "tables/table1_ensembles.csv",
     "figures/pca_lstm.png", "figures/pca_ffn.png", "figures/probe_accuracy.png",
-    "figures/success_heatmap.png", "figures/training_curves.png", "figures/filmstrip_100rpm.png",
+    "figures/success_heatmap.png", "figures/training_curves.png", "figures/filmstrip.png",
     "tables/generalisation_cells.csv", "tables/generalisation_curves.csv", "tables/generalisation.md",
     "figures/generalisation_maps.png", "figures/generalisation_curves.png",
 )
@@ -95,34 +95,47 @@ def locate_trials(cfg: ReportConfig) -> list[Path]:
         raise UpstreamMissingError(str(results / "<run>" / "trials.csv"), "evaluate")
     return found
 
-def find_filmstrip(trial_files: list[Path], cfg: ReportConfig, primary: str):
-    """A successful trial at ``figures.filmstrip_condition`` from any ``<run>/rollouts/*.npz``.
+def run_files(folder: Path, name: str, runs: list[str] | tuple[str, ...]) -> list[Path]:
+    """``<folder>/<run>/<name>`` of the configured ``runs`` that have one, or of every run folder
+    if none are configured: a folder left by a run no longer in ``runs`` is not read."""
+    if runs:
+        return [p for p in (folder / run / name for run in runs) if p.is_file()]
+    return sorted(folder.glob(f"*/{name}"))
 
-    Prefers proposed runs of the primary model. Returns ``(images, caption, path)`` or None.
+
+def find_filmstrip(trial_files: list[Path], cfg: ReportConfig, primary: str):
+    """A successful trial from any ``<run>/rollouts/*.npz``, preferably at ``figures.filmstrip_condition``.
+
+    The evaluate stage keeps the frames of one successful trial per task, the first one, so the
+    preferred condition may not be among them; then another recorded successful trial is shown,
+    and the caption names its condition. Prefers the condition, then proposed runs of the primary
+    model, then Table I trials. Returns ``(images, caption, path)`` or None.
     """
-    candidates = []
+    found = []
     for trials in trial_files:
         for path in sorted((trials.parent / "rollouts").glob("*.npz")):
-            candidates.append(path)
-    preferred = sorted(candidates, key=lambda p: (not p.parent.parent.name.startswith(f"proposed-{primary}"), str(p)))
-    for path in preferred:
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                if "images" not in data or "meta" not in data:
-                    continue
-                meta = json.loads(str(data["meta"]))
-                if not (meta.get("success") in (True, 1) and meta.get("condition") == cfg.figures.filmstrip_condition):
-                    continue
-                images = np.asarray(data["images"])
-        except (OSError, ValueError, json.JSONDecodeError) as exc:
-            raise DataFormatError(f"{path}: unreadable rollout ({' '.join(str(exc).split())})") from None
-        if images.dtype != np.uint8 or images.ndim != 4 or images.shape[-1] != 3 or len(images) == 0:
-            raise DataFormatError(f"{path}: key 'images' must be uint8 [T, H, W, 3], got {images.dtype} {list(images.shape)}")
-        grasp = meta.get("grasp_time")
-        caption = (f"{path.parent.parent.name}: successful grasp, {meta.get('condition')}, lane {meta.get('lane')}"
-                   + (f", grasped at {float(grasp):.1f} s" if isinstance(grasp, (int, float)) else ""))
-        return images, caption, path
-    return None
+            try:
+                with np.load(path, allow_pickle=False) as data:
+                    if "images" not in data or "meta" not in data:
+                        continue
+                    meta = json.loads(str(data["meta"]))
+            except (OSError, ValueError, json.JSONDecodeError) as exc:
+                raise DataFormatError(f"{path}: unreadable rollout ({' '.join(str(exc).split())})") from None
+            if meta.get("success") in (True, 1):
+                found.append((meta.get("condition") != cfg.figures.filmstrip_condition,
+                              not path.parent.parent.name.startswith(f"proposed-{primary}"),
+                              not path.name.startswith("table1-"), str(path), path, meta))
+    if not found:
+        return None
+    *_, path, meta = min(found, key=lambda f: f[:4])
+    with np.load(path, allow_pickle=False) as data:
+        images = np.asarray(data["images"])
+    if images.dtype != np.uint8 or images.ndim != 4 or images.shape[-1] != 3 or len(images) == 0:
+        raise DataFormatError(f"{path}: key 'images' must be uint8 [T, H, W, 3], got {images.dtype} {list(images.shape)}")
+    grasp = meta.get("grasp_time")
+    caption = (f"{path.parent.parent.name}: successful grasp, {meta.get('condition')}, lane {meta.get('lane')}"
+               + (f", grasped at {float(grasp):.1f} s" if isinstance(grasp, (int, float)) else ""))
+    return images, caption, path
 
 
 # ----------------------------------------------------------------------------- assembly
@@ -254,7 +267,8 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
     fidelity = fidelity_markdown(replay, conditions, training)
     write_text(out("tables/fidelity.md"), fidelity)
     ensembles = Path(cfg.ensembles_dir)  # the ensemble stage's: <name>/validation/, <name>/table1/
-    validation_files = [] if cfg.sweep_dir else (sorted((Path(cfg.results_dir) / "validation").glob("*/trials.csv"))
+    validation = Path(cfg.results_dir) / "validation"  # the validate stage's: <run>/trials.csv, <run>/checkpoints.csv
+    validation_files = [] if cfg.sweep_dir else (run_files(validation, "trials.csv", cfg.runs)
                                                  + sorted(ensembles.glob("*/validation/trials.csv")))
     selection = select_seeds(read_trials_files(validation_files, cfg.taught_lanes, lanes_y=lanes_y)
                              if validation_files else pd.DataFrame())
@@ -262,8 +276,7 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
     ensemble_trials = (read_trials_files(ensemble_files, cfg.taught_lanes, lanes_y=lanes_y) if ensemble_files
                        else table_trials.iloc[0:0])
     write_csv(out("tables/selection.csv"), selection)
-    choices = read_checkpoint_choices([] if cfg.sweep_dir else
-                                      sorted((Path(cfg.results_dir) / "validation").glob("*/checkpoints.csv")))
+    choices = read_checkpoint_choices([] if cfg.sweep_dir else run_files(validation, "checkpoints.csv", cfg.runs))
     write_csv(out("tables/checkpoints.csv"), choices)
     candidates = pd.concat([table_trials, ensemble_trials], ignore_index=True) if ensemble_files else table_trials
     selected = build_table1(selected_trials(candidates, selection), tc) if not selection.empty else table.iloc[0:0]
@@ -333,13 +346,11 @@ def _build_into(cfg: ReportConfig, root: Path) -> tuple[list[str], list[str]]:
 
     film = find_filmstrip(files, cfg, tc.primary_model)
     if film is None:
-        notes.append(f"No recorded camera frames of a successful {fc.filmstrip_condition} trial "
-                     "(<run>/rollouts/*.npz): filmstrip not drawn.")
-        fig.plot_placeholder(out("figures/filmstrip_100rpm.png"),
-                             f"no recorded frames of a successful {fc.filmstrip_condition} trial", fc)
+        notes.append("No recorded camera frames of a successful trial (<run>/rollouts/*.npz): filmstrip not drawn.")
+        fig.plot_placeholder(out("figures/filmstrip.png"), "no recorded frames of a successful trial", fc)
     else:
         images, caption, _ = film
-        fig.plot_filmstrip(images, caption, out("figures/filmstrip_100rpm.png"), fc)
+        fig.plot_filmstrip(images, caption, out("figures/filmstrip.png"), fc)
 
     write_json(out("metrics.json"), _metrics(table, states_table))
     choices = "" if cfg.sweep_dir or not cfg.design_file else departures_markdown(design_departures(cfg.design_file), cfg.design_file)
@@ -424,5 +435,5 @@ def _report_markdown(cfg, files, trials, table, per_seed, robustness, states, no
               internal_states_markdown(states, cfg),
               "![Probe accuracy over time](figures/probe_accuracy.png)", "",
               "## Training", "", "![Training curves](figures/training_curves.png)", "",
-              "## A grasp at 100 rpm", "", "![Filmstrip](figures/filmstrip_100rpm.png)", ""]
+              "## A recorded grasp", "", "![Filmstrip](figures/filmstrip.png)", ""]
     return "\n".join(parts)
